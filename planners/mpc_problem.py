@@ -102,6 +102,8 @@ import numpy as np
 import scipy.optimize
 from numba import njit
 
+from planners import slsqp
+
 __all__ = [
     "Fallback",
     "Minimizer",
@@ -388,10 +390,8 @@ class MpcProblem:
         if obstacles.shape[0] == 0:
             return obstacles
         prm = self._s.parameters
-        distance = np.linalg.norm(p_free[:, None, :] - obstacles[None, :, :], axis=2)
-        closest = distance - self._s._reach[:, None]
         cutoff = prm.safety_distance - _NEGLIGIBLE_LOGIT / prm.collision_steepness
-        return obstacles[np.any(closest < cutoff, axis=0)]
+        return obstacles[_within_reach(p_free, obstacles, self._s._reach, cutoff)]
 
     def predict(self, inputs: np.ndarray) -> np.ndarray:
         """(P, 9) states ``x_1..x_P`` for ``inputs`` (3P,) or (P, 3)."""
@@ -533,13 +533,14 @@ class MpcSolver:
     Args:
         parameters: the problem definition.
         minimizer: a ``scipy.optimize.minimize``-compatible callable (injectable so tests
-            can simulate failures).
+            can simulate failures); by default :func:`planners.slsqp.minimize`, which runs
+            scipy's SLSQP without ``minimize``'s per-call overhead when it can.
     """
 
     def __init__(
         self,
         parameters: MpcParameters | None = None,
-        minimizer: Minimizer = scipy.optimize.minimize,
+        minimizer: Minimizer = slsqp.minimize,
     ) -> None:
         self.parameters = parameters if parameters is not None else MpcParameters()
         self._minimizer = minimizer
@@ -571,8 +572,9 @@ class MpcSolver:
         # sqrt(3) * u_max * (k tau)^3 / 6 (bang-bang on every axis), used to drop far points.
         times = prm.period * np.arange(1, horizon + 1)
         self._reach = math.sqrt(3.0) * prm.max_jerk * times**3 / 6.0
-        # Old-style bounds: minimize() would convert a Bounds object to these on every call.
-        self._bounds = [(-prm.max_jerk, prm.max_jerk)] * n_u
+        self._bounds = scipy.optimize.Bounds(
+            np.full(n_u, -prm.max_jerk), np.full(n_u, prm.max_jerk)
+        )
 
     def prediction_matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """``Phi`` (9P, 9) and ``Gamma`` (9P, 3P) with ``X = Phi x0 + Gamma U``.
@@ -720,7 +722,10 @@ class MpcSolver:
         }
         fun: Callable[[np.ndarray], Any] = problem.cost
         if analytic_gradients:
-            kwargs["jac"] = problem.gradient
+            # jac=True: the cost and its gradient come from one call, cached by scipy for
+            # the gradient request at the same point (SLSQP asks for both at each iterate).
+            fun = problem.cost_and_gradient
+            kwargs["jac"] = True
             kwargs["constraints"] = {
                 "type": "ineq",
                 "fun": problem.constraints,
@@ -855,9 +860,33 @@ def _collision_cost(
     return weight * cost
 
 
+@njit(cache=True)
+def _within_reach(
+    p_free: np.ndarray, obstacles: np.ndarray, reach: np.ndarray, cutoff: float
+) -> np.ndarray:
+    """(M,) mask of the obstacles closer than ``reach[k] + cutoff`` to some ``p_free[k]``.
+
+    ``p_free`` (P, 3) is the free response, ``reach`` (P,) how far the jerk bound can move
+    it by step k [m]. Stops at the first step that is close enough, so the typical far
+    point costs P distance checks and a near one only a few.
+    """
+    mask = np.zeros(obstacles.shape[0], dtype=np.bool_)
+    for j in range(obstacles.shape[0]):
+        for k in range(p_free.shape[0]):
+            limit = reach[k] + cutoff
+            dx = p_free[k, 0] - obstacles[j, 0]
+            dy = p_free[k, 1] - obstacles[j, 1]
+            dz = p_free[k, 2] - obstacles[j, 2]
+            if limit > 0.0 and dx * dx + dy * dy + dz * dz < limit * limit:
+                mask[j] = True
+                break
+    return mask
+
+
 @functools.cache
 def _load_kernels() -> None:
     """Compile (or load from numba's cache) the collision kernels once per process, so a
     planner's first solve is timed like the others."""
     _collision_cost_and_gradient(np.zeros((1, 3)), np.ones((1, 3)), 1.0, 1.0, 1.0)
     _collision_cost(np.zeros((1, 3)), np.ones((1, 3)), 1.0, 1.0, 1.0)
+    _within_reach(np.zeros((1, 3)), np.ones((1, 3)), np.ones(1), 1.0)

@@ -31,12 +31,15 @@ logger = logging.getLogger(__name__)
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "ppo_uavforest.zip"
 OBSERVATION_KEYS: tuple[str, ...] = ("points", "hits", "position", "velocity", "attitude", "goal")
 
-# Schedules are only needed to continue training; replacing them at load time means
-# inference never unpickles training-side code (planners/ must not depend on train/).
+# Schedules and the rollout buffer are only needed to continue training; replacing them at
+# load time means inference never unpickles training-side code (planners/ must not depend
+# on train/).
 _INFERENCE_OBJECTS: dict[str, Any] = {
     "learning_rate": 0.0,
     "lr_schedule": lambda _: 0.0,
     "clip_range": lambda _: 0.0,
+    "rollout_buffer_class": None,
+    "rollout_buffer_kwargs": {},
 }
 
 

@@ -1,59 +1,173 @@
 """The PPO agent's features extractor: the raw ``UAVForest-v0`` observation -> a feature vector.
 
 The agent sees exactly what the MPC and APF see (the env's ``Dict`` observation); all
-processing happens here, in torch, so a saved model needs no observation wrapper.
+processing happens here, so a saved model needs no observation wrapper. The processing has
+two stages:
 
-Lidar branch (input ``points`` (B, N, 3) body frame [m], ``hits`` (B, N) in {0, 1}):
+**Encoding** (no learnable parameters, compiled with numba, :func:`encode_observations`),
+per sample:
 
-1. ``range = |points|`` [m]; a return counts if ``hit`` and it is not the ground (it lies
-   at or beyond where its beam, tilted by the vehicle's attitude, meets the plane
-   ``z = ground_margin``), because the ground is already known from the altitude and would
-   otherwise look like a wall ahead whenever the nose pitches down;
-2. ranges are reshaped to (B, channels, azimuth_bins) (beam ``i = channel * azimuth_bins
-   + bin``) and min-pooled over the elevation rings, then turned into
-   ``closeness = 1 - range / max_range`` in [0, 1] (0 for no return): an azimuth profile
-   of the nearest obstacle, (B, azimuth_bins);
-3. a two-layer MLP.
+- *Lidar* (``points`` (N, 3) body frame [m], ``hits`` (N,) in {0, 1}): a return counts if
+  ``hit`` and it is not the ground, i.e. its world height ``z + up_B . p`` is above
+  ``ground_margin`` (``up_B`` is world up in body components), because the ground is
+  already known from the altitude and would otherwise look like a wall ahead whenever the
+  nose pitches down. Ranges ``|p|`` are min-pooled over the elevation rings per azimuth
+  bin (beam ``i = channel * azimuth_bins + bin``) and turned into
+  ``closeness = 1 - range / max_range`` in [0, 1] (0 for no return): an azimuth profile of
+  the nearest obstacle, ``azimuth_bins`` numbers.
+- *State* (``position``, ``velocity``, ``goal`` world frame; ``attitude`` (w, x, y, z)
+  world-from-body): the goal direction and clipped distance and the velocity, rotated into
+  the *yaw frame* (world rotated by the vehicle's yaw, so "ahead" matches lidar azimuth 0),
+  plus ``up_B`` (roll and pitch), the position within the flight volume (the geofence) and
+  the heading's cosine and sine: 15 numbers.
 
-State branch (``position``, ``velocity``, ``goal`` world frame; ``attitude`` (w, x, y, z)
-world-from-body): the goal offset and the velocity are rotated into the *yaw frame*
-(world rotated by the vehicle's yaw, so "ahead" matches lidar azimuth 0), plus the body
-components of world up (roll and pitch), altitude and position within the flight volume
-(the geofence) and the heading. 15 numbers -> a small MLP.
+One compiled pass over the 1,440 rays costs about a microsecond per sample, against about
+30 for the same arithmetic as torch tensor operations on one CPU thread; since PPO's update
+re-encodes every sample in every epoch, this was most of the training time.
 
-The output is the concatenation of both branches, ``(B, lidar_features + state_features)``.
+**Networks**: a two-layer MLP on the azimuth profile and a one-layer MLP on the state;
+the output is their concatenation, ``(B, lidar_features + state_features)``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
+import numpy as np
 import torch
 from gymnasium import spaces
+from numba import njit
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 STATE_INPUTS = 15
 GOAL_DISTANCE_SCALE = 10.0  # m; distances beyond this all read as "far"
 VELOCITY_SCALE = 3.0  # m/s; about twice the cruise speed of the classical planners
+VELOCITY_CLIP = 3.0  # in VELOCITY_SCALE units
+VOLUME_CLIP = 1.5  # in half-extents of the flight volume
 
 
-def beam_directions(channels: int, azimuth_bins: int, elevation_fov: float) -> torch.Tensor:
-    """(channels * azimuth_bins, 3) unit beam directions, body frame, channel-major.
+@njit(cache=True)
+def _encode_kernel(
+    points: np.ndarray,
+    hits: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    attitude: np.ndarray,
+    goal: np.ndarray,
+    channels: int,
+    max_range: float,
+    ground_margin: float,
+    volume_centre: np.ndarray,
+    volume_half: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    batch, rays = hits.shape
+    bins = rays // channels
+    far2 = max_range * max_range
+    nearest2 = np.empty(bins)
+    for b in range(batch):
+        w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
+        up0 = 2.0 * (x * z - w * y)
+        up1 = 2.0 * (y * z + w * x)
+        up2 = 1.0 - 2.0 * (x * x + y * y)
+        clearance = max(position[b, 2] - ground_margin, 0.0)
+        nearest2[:] = far2
+        for i in range(rays):
+            if hits[b, i] <= 0.5:
+                continue
+            px, py, pz = points[b, i, 0], points[b, i, 1], points[b, i, 2]
+            height = up0 * px + up1 * py + up2 * pz
+            # Ground: a downward return whose world height is at or below the margin.
+            if height < 0.0 and height <= -clearance:
+                continue
+            range2 = px * px + py * py + pz * pz
+            k = i % bins
+            if range2 < nearest2[k]:
+                nearest2[k] = range2
+        for k in range(bins):
+            out[b, k] = min(max(1.0 - math.sqrt(nearest2[k]) / max_range, 0.0), 1.0)
 
-    The lidar geometry of the env card (beam ``i = channel * azimuth_bins + bin``,
-    elevations ``linspace(-fov, fov, channels)``, azimuth ``2 pi bin / azimuth_bins``),
-    rebuilt here because ``planners/`` may not import the sensor module.
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        ox = goal[b, 0] - position[b, 0]
+        oy = goal[b, 1] - position[b, 1]
+        oz = goal[b, 2] - position[b, 2]
+        fx, fy = cos * ox + sin * oy, -sin * ox + cos * oy
+        distance = math.sqrt(fx * fx + fy * fy + oz * oz)
+        inverse = 1.0 / max(distance, 1e-6)
+        vx, vy, vz = velocity[b, 0], velocity[b, 1], velocity[b, 2]
+        row = out[b, bins:]
+        row[0], row[1], row[2] = fx * inverse, fy * inverse, oz * inverse
+        row[3] = min(distance / GOAL_DISTANCE_SCALE, 1.0)
+        row[4] = cos * vx + sin * vy
+        row[5] = -sin * vx + cos * vy
+        row[6] = vz
+        for j in range(4, 7):
+            row[j] = min(max(row[j] / VELOCITY_SCALE, -VELOCITY_CLIP), VELOCITY_CLIP)
+        row[7], row[8], row[9] = up0, up1, up2
+        for j in range(3):
+            scaled = (position[b, j] - volume_centre[j]) / volume_half[j]
+            row[10 + j] = min(max(scaled, -VOLUME_CLIP), VOLUME_CLIP)
+        row[13], row[14] = cos, sin
+
+
+class ObservationEncoder:
+    """The parameter-free encoding stage (module docstring) for one observation space.
+
+    Args:
+        observation_space: the env's ``Dict`` space (``points`` (N, 3) with bounds
+            +-max_range, ``goal`` bounded by the flight volume, as on the env card).
+        channels: lidar elevation rings; ``azimuth_bins = N / channels``.
+        ground_margin: returns whose world height is below this are the ground [m].
+
+    Raises:
+        ValueError: if ``channels`` does not divide the ray count.
     """
-    if channels == 1:
-        elevation = torch.zeros(1, dtype=torch.float64)
-    else:
-        elevation = torch.linspace(-elevation_fov, elevation_fov, channels, dtype=torch.float64)
-    azimuth = 2 * math.pi * torch.arange(azimuth_bins, dtype=torch.float64) / azimuth_bins
-    el = elevation.repeat_interleave(azimuth_bins)
-    az = azimuth.repeat(channels)
-    directions = torch.stack([el.cos() * az.cos(), el.cos() * az.sin(), el.sin()], dim=1)
-    return directions.to(torch.float32)
+
+    def __init__(self, observation_space: spaces.Dict, channels: int, ground_margin: float) -> None:
+        num_rays = int(observation_space["points"].shape[0])
+        if channels < 1 or num_rays % channels:
+            raise ValueError(
+                f"channels={channels} does not divide the {num_rays} lidar rays of the "
+                "observation; pass features_extractor_kwargs={'channels': spec.lidar.channels}."
+            )
+        self.channels = channels
+        self.azimuth_bins = num_rays // channels
+        self.size = self.azimuth_bins + STATE_INPUTS
+        self.max_range = float(observation_space["points"].high.max())
+        self.ground_margin = float(ground_margin)
+        # The goal Box is the flight volume (see the env card), so it normalises position.
+        low = observation_space["goal"].low.astype(np.float64)
+        high = observation_space["goal"].high.astype(np.float64)
+        self.volume_centre = (low + high) / 2
+        self.volume_half = np.maximum((high - low) / 2, 1e-6)
+
+    def encode(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(B, azimuth_bins + 15) float32 encoding of a batch of observations.
+
+        Args:
+            observations: the env's keys batched: ``points`` (B, N, 3), ``hits`` (B, N),
+                ``position``/``velocity``/``goal`` (B, 3) world frame, ``attitude`` (B, 4).
+        """
+        arrays = [
+            np.ascontiguousarray(observations[key], dtype=np.float32)
+            for key in ("points", "hits", "position", "velocity", "attitude", "goal")
+        ]
+        out = np.empty((arrays[1].shape[0], self.size), dtype=np.float32)
+        _encode_kernel(
+            *arrays,
+            self.channels,
+            self.max_range,
+            self.ground_margin,
+            self.volume_centre,
+            self.volume_half,
+            out,
+        )
+        return out
 
 
 class LidarGoalExtractor(BaseFeaturesExtractor):
@@ -64,7 +178,8 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
             +-max_range, ``goal`` bounded by the flight volume).
         channels: lidar elevation rings; ``azimuth_bins = N / channels``.
         lidar_features, state_features: widths of the two branches' outputs.
-        elevation_fov: the lidar's half vertical field of view [rad] (spec.lidar).
+        elevation_fov: the lidar's half vertical field of view [rad] (spec.lidar); kept
+            in the saved kwargs so a model can be checked against a spec.
         ground_margin: returns whose world height is below this are the ground [m].
     """
 
@@ -78,25 +193,9 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
         ground_margin: float = 0.15,
     ) -> None:
         super().__init__(observation_space, features_dim=lidar_features + state_features)
-        num_rays = int(observation_space["points"].shape[0])
-        if channels < 1 or num_rays % channels:
-            raise ValueError(
-                f"channels={channels} does not divide the {num_rays} lidar rays of the "
-                "observation; pass features_extractor_kwargs={'channels': spec.lidar.channels}."
-            )
-        self.channels = channels
-        self.azimuth_bins = num_rays // channels
-        self.max_range = float(observation_space["points"].high.max())
-        self.ground_margin = ground_margin
-        goal_space = observation_space["goal"]
-        low = torch.as_tensor(goal_space.low, dtype=torch.float32)
-        high = torch.as_tensor(goal_space.high, dtype=torch.float32)
-        # The goal Box is the flight volume (see the env card), so it normalises position.
-        self.register_buffer("volume_centre", (low + high) / 2)
-        self.register_buffer("volume_half", torch.clamp((high - low) / 2, min=1e-6))
-
-        self.register_buffer("ones3", torch.ones(3))
-        self.register_buffer("beams", beam_directions(channels, self.azimuth_bins, elevation_fov))
+        self.encoder = ObservationEncoder(observation_space, channels, ground_margin)
+        self.azimuth_bins = self.encoder.azimuth_bins
+        self.elevation_fov = elevation_fov
         # An MLP, not a circular CNN: on one CPU thread a 1D conv's backward pass costs
         # about ten times as much per sample, and the profile is only 90 numbers.
         self.lidar_net = nn.Sequential(
@@ -110,62 +209,43 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
             nn.ReLU(),
         )
 
-    def azimuth_profile(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        """(B, azimuth_bins) closeness in [0, 1] of the nearest non-ground return per bin."""
-        points = observations["points"]
-        batch = points.shape[0]
-        # Squared ranges through a matrix-vector product: on one CPU thread this is several
-        # times faster than a norm over the trailing size-3 axis, and the extractor's cost
-        # (it runs on every sample in every epoch) dominates PPO's update time.
-        range2 = (points.square().reshape(-1, 3) @ self.ones3).view(batch, -1)
-        w, x, y, z = observations["attitude"].unbind(-1)
-        # Third row of R (world from body) = world up in body components; its dot with a
-        # beam direction is the sine of that beam's world elevation.
-        up_in_body = torch.stack(
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1
-        )
-        sine = up_in_body @ self.beams.T  # (B, N)
-        clearance = torch.clamp(observations["position"][:, 2:3] - self.ground_margin, min=0.0)
-        # A downward beam meets the ground plane (z = ground_margin) at range clearance/-sine;
-        # a return at or beyond that range is the ground: r^2 sine^2 >= clearance^2.
-        ground = (sine < 0) & (range2 * sine.square() >= clearance.square())
-        valid = (observations["hits"] > 0.5) & ~ground
-        range2 = torch.where(valid, range2, self.max_range**2)
-        nearest2 = range2.view(batch, self.channels, self.azimuth_bins).amin(dim=1)
-        return torch.clamp(1.0 - torch.sqrt(nearest2) / self.max_range, 0.0, 1.0)
+    def encode(self, observations: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """(B, azimuth_bins + 15) encoding (no gradient flows through it: no parameters)."""
+        arrays = {key: value.detach().cpu().numpy() for key, value in observations.items()}
+        return torch.from_numpy(self.encoder.encode(arrays))
 
-    def state_vector(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        """(B, 15) normalised goal/velocity in the yaw frame, tilt, volume position, heading."""
-        w, x, y, z = observations["attitude"].unbind(-1)
-        yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        cos, sin = torch.cos(yaw), torch.sin(yaw)
-
-        def to_yaw_frame(vector: torch.Tensor) -> torch.Tensor:
-            vx, vy, vz = vector.unbind(-1)
-            return torch.stack([cos * vx + sin * vy, -sin * vx + cos * vy, vz], -1)
-
-        position = observations["position"]
-        offset = to_yaw_frame(observations["goal"] - position)
-        distance = torch.linalg.vector_norm(offset, dim=-1, keepdim=True)
-        direction = offset / torch.clamp(distance, min=1e-6)
-        up_in_body = torch.stack(
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1
-        )
-        volume = torch.clamp((position - self.volume_centre) / self.volume_half, -1.5, 1.5)
-        return torch.cat(
-            [
-                direction,
-                torch.clamp(distance / GOAL_DISTANCE_SCALE, max=1.0),
-                torch.clamp(to_yaw_frame(observations["velocity"]) / VELOCITY_SCALE, -3.0, 3.0),
-                up_in_body,
-                volume,
-                torch.stack([cos, sin], -1),
-            ],
-            dim=-1,
-        )
+    def forward_encoded(self, encoded: torch.Tensor) -> torch.Tensor:
+        """Features of an already encoded batch (B, azimuth_bins + 15)."""
+        encoded = encoded.to(self.lidar_net[0].weight.device)
+        profile, state = encoded[:, : self.azimuth_bins], encoded[:, self.azimuth_bins :]
+        return torch.cat([self.lidar_net(profile), self.state_net(state)], dim=1)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        profile = self.azimuth_profile(observations)
-        return torch.cat(
-            [self.lidar_net(profile), self.state_net(self.state_vector(observations))], dim=1
+        return self.forward_encoded(self.encode(observations))
+
+
+class LidarActorCriticPolicy(MultiInputActorCriticPolicy):
+    """SB3's ``MultiInputActorCriticPolicy`` that also accepts pre-encoded observations.
+
+    At inference it acts on the raw ``Dict`` observation like its parent. During training,
+    ``train.buffers.EncodedRolloutBuffer`` stores each sample's encoding (a (D,) tensor)
+    instead of its 1,440-point cloud, because the encoding has no parameters and PPO's
+    update would otherwise redo it, and gather the point clouds, in every epoch; a tensor
+    observation is therefore taken as already encoded by the extractor's
+    :class:`ObservationEncoder`.
+    """
+
+    features_extractor: LidarGoalExtractor
+
+    def extract_features(  # type: ignore[override]
+        self, obs: Any, features_extractor: BaseFeaturesExtractor | None = None
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        if not isinstance(obs, torch.Tensor):
+            return super().extract_features(obs, features_extractor)
+        if self.share_features_extractor:
+            extractor = features_extractor or self.features_extractor
+            return extractor.forward_encoded(obs)  # type: ignore[operator]
+        return (
+            self.pi_features_extractor.forward_encoded(obs),  # type: ignore[operator]
+            self.vf_features_extractor.forward_encoded(obs),  # type: ignore[operator]
         )

@@ -8,6 +8,7 @@ import pytest
 from uav_nav_gym.actions import (
     AttitudeCommand,
     action_to_command,
+    actions_to_commands,
     command_to_action,
     validate_action,
 )
@@ -46,3 +47,12 @@ def test_validate_action_errors_name_shape_and_indices():
     with pytest.raises(ValueError, match=r"indices 1 \(roll\), 3 \(yaw_rate\)"):
         validate_action(np.array([0.0, math.nan, 0.0, math.inf]))
     np.testing.assert_array_equal(validate_action([5, -5, 0.5, 0]), [1, -1, 0.5, 0])
+
+
+def test_batch_map_equals_the_single_map_row_by_row():
+    vehicle = VehicleConfig()
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.5, 1.5, (200, 4))
+    batch = actions_to_commands(actions, vehicle)
+    for row, action in zip(batch, actions, strict=True):
+        assert tuple(row) == tuple(action_to_command(action, vehicle))

@@ -390,7 +390,8 @@ def test_the_minimizer_gets_analytic_derivatives_unless_asked_not_to():
     solver = MpcSolver(minimizer=spy)
     solver.solve(cruising_state(), straight_reference(), NO_OBSTACLES)
     solver.solve(cruising_state(), straight_reference(), NO_OBSTACLES, analytic_gradients=False)
-    assert calls[0]["method"] == "SLSQP" and callable(calls[0]["jac"])
+    # jac=True: the cost function returns the cost and its analytic gradient together.
+    assert calls[0]["method"] == "SLSQP" and calls[0]["jac"] is True
     assert callable(calls[0]["constraints"]["jac"])
     assert "jac" not in calls[1] and "jac" not in calls[1]["constraints"]
 

@@ -12,13 +12,14 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from train.hyperparameters import PpoHyperparameters
 from uav_nav_gym.config import EnvConfig, RewardConfig, with_forest
 from uav_nav_gym.config import preset as env_preset
 from uav_nav_gym.env import UAVForestEnv
+from uav_nav_gym.vec_env import BatchedVecEnv
 
 
 class DensityCurriculum(
@@ -80,17 +81,25 @@ def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> En
 
 
 def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:
-    """``hp.num_envs`` monitored, curriculum-wrapped envs, env i seeded with ``hp.seed + i``."""
+    """``hp.num_envs`` monitored, curriculum-wrapped envs, env i seeded with ``hp.seed + i``.
 
-    def factory() -> Callable[[], gym.Env]:
-        def build() -> gym.Env:
-            return DensityCurriculum(Monitor(UAVForestEnv(config=config)))
+    ``hp.vec_env`` picks how they are stepped: ``"batched"`` (all in one compiled call,
+    :class:`uav_nav_gym.vec_env.BatchedVecEnv`, episode statistics from a ``VecMonitor``),
+    ``"dummy"`` (one ``env.step`` after the other) or ``"subproc"`` (one process per env);
+    all three give the same transitions for the same seed.
+    """
+    batched = hp.vec_env == "batched"
 
-        return build
+    def build() -> gym.Env:
+        env = UAVForestEnv(config=config)
+        # A batched env never calls the envs' step, so their Monitor would never record.
+        return DensityCurriculum(env if batched else Monitor(env))
 
-    factories = [factory() for _ in range(hp.num_envs)]
+    factories: list[Callable[[], gym.Env]] = [build] * hp.num_envs
     vec_env: VecEnv
-    if hp.vec_env == "subproc":
+    if batched:
+        vec_env = VecMonitor(BatchedVecEnv(factories))
+    elif hp.vec_env == "subproc":
         vec_env = SubprocVecEnv(factories, start_method="fork")
     else:
         vec_env = ShallowInfoDummyVecEnv(factories)

@@ -12,8 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-VecEnvKind = Literal["dummy", "subproc"]
-VEC_ENV_KINDS: tuple[str, ...] = ("dummy", "subproc")
+VecEnvKind = Literal["batched", "dummy", "subproc"]
+VEC_ENV_KINDS: tuple[str, ...] = ("batched", "dummy", "subproc")
 
 # Held-out seeds. Training envs are seeded from `seed` upwards (seed + env index), far
 # below both offsets, so a held-out forest is never a training forest. The periodic
@@ -32,9 +32,11 @@ class PpoHyperparameters:
         total_timesteps: env steps to train for (summed over the vectorised envs).
         seed: seeds torch, numpy and the training envs (env i gets ``seed + i``).
         num_envs: envs stepped together; ``vec_env`` chooses how.
-        vec_env: ``"dummy"`` (in-process, one core) or ``"subproc"`` (one process per env).
-            On the 2-core reference machine the in-process DummyVecEnv with many envs is
-            faster (see ``benchmarks/bench_training.py``).
+        vec_env: ``"batched"`` (all envs stepped in one compiled call,
+            :class:`uav_nav_gym.vec_env.BatchedVecEnv`), ``"dummy"`` (SB3's in-process
+            DummyVecEnv, one ``env.step`` after another) or ``"subproc"`` (one process per
+            env). They give the same transitions; ``"batched"`` is the fastest by far on
+            the 2-core reference machine (see ``benchmarks/bench_training.py``).
         torch_threads: torch intra-op threads. 1: the networks are tiny, so extra threads
             only add synchronisation overhead and steal the core the env needs.
         n_steps: steps per env per rollout (rollout = ``n_steps * num_envs`` samples).
@@ -65,10 +67,10 @@ class PpoHyperparameters:
 
     total_timesteps: int = 3_000_000
     seed: int = 0
-    num_envs: int = 32
-    vec_env: VecEnvKind = "dummy"
+    num_envs: int = 64
+    vec_env: VecEnvKind = "batched"
     torch_threads: int = 1
-    n_steps: int = 128
+    n_steps: int = 64
     batch_size: int = 1024
     n_epochs: int = 3
     learning_rate: float = 3e-4

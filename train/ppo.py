@@ -34,7 +34,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.utils import set_random_seed
 
-from planners.ppo_features import LidarGoalExtractor
+from planners.ppo_features import LidarActorCriticPolicy, LidarGoalExtractor
+from train.buffers import EncodedRolloutBuffer
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
 from train.evaluation import held_out_seeds
@@ -43,6 +44,8 @@ from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.config import preset as env_preset
 
 LOGGER = logging.getLogger(__name__)
+# Lidar returns below this world height [m] are the ground (see LidarGoalExtractor).
+GROUND_MARGIN = 0.15
 
 
 def linear_schedule(initial: float, final_fraction: float) -> Callable[[float], float]:
@@ -61,6 +64,7 @@ def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
         "features_extractor_kwargs": {
             "channels": config.lidar.channels,
             "elevation_fov": config.lidar.elevation_fov,
+            "ground_margin": GROUND_MARGIN,
             "lidar_features": hp.lidar_features,
             "state_features": hp.state_features,
         },
@@ -74,9 +78,15 @@ def build_model(
     hp: PpoHyperparameters, env: Any, config: EnvConfig, tensorboard: str | None
 ) -> PPO:
     """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU)."""
+    extractor = policy_kwargs(hp, config)["features_extractor_kwargs"]
     return PPO(
-        "MultiInputPolicy",
+        LidarActorCriticPolicy,
         env,
+        rollout_buffer_class=EncodedRolloutBuffer,
+        rollout_buffer_kwargs={
+            "channels": extractor["channels"],
+            "ground_margin": extractor["ground_margin"],
+        },
         learning_rate=linear_schedule(hp.learning_rate, hp.final_learning_rate_fraction),
         n_steps=hp.n_steps,
         batch_size=hp.batch_size,

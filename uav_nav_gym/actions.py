@@ -73,6 +73,22 @@ def action_to_command(action: np.ndarray, vehicle: VehicleConfig) -> AttitudeCom
     )
 
 
+def actions_to_commands(actions: np.ndarray, vehicle: VehicleConfig) -> np.ndarray:
+    """(B, 4) [thrust N, roll rad, pitch rad, yaw rate rad/s] of (B, 4) finite actions.
+
+    :func:`action_to_command` for a batch, with the same operations in the same order, so
+    row b equals ``action_to_command(actions[b], vehicle)`` exactly. Clips to [-1, 1].
+    """
+    clipped = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+    hover = vehicle.mass * vehicle.gravity
+    commands = np.empty_like(clipped)
+    commands[:, 0] = hover + clipped[:, 0] * (vehicle.max_thrust - hover)
+    commands[:, 1] = clipped[:, 1] * vehicle.max_tilt
+    commands[:, 2] = clipped[:, 2] * vehicle.max_tilt
+    commands[:, 3] = clipped[:, 3] * vehicle.max_yaw_rate
+    return commands
+
+
 def command_to_action(command: AttitudeCommand, vehicle: VehicleConfig) -> np.ndarray:
     """(4,) float32 normalised action of a physical command, saturated to [-1, 1]."""
     hover = vehicle.hover_thrust

@@ -222,7 +222,11 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         out_of_bounds = bool(
             (position < self._volume_low).any() or (position > self._volume_high).any()
         )
-        goal_distance = float(np.linalg.norm(self._forest.goal - position))
+        offset = self._forest.goal - position
+        # Written out (not np.linalg.norm) so BatchedVecEnv's vectorised form is bit-equal.
+        goal_distance = math.sqrt(
+            offset[0] * offset[0] + offset[1] * offset[1] + offset[2] * offset[2]
+        )
         success = bool(goal_distance <= self.config.goal_radius and not collision)
         terminated = bool(collision or out_of_bounds or success)
         truncated = bool(not terminated and self._steps >= self.config.max_steps)

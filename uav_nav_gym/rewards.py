@@ -60,3 +60,31 @@ def reward_terms(
 def zero_terms() -> dict[str, float]:
     """All terms at 0.0 (the reset-time info, so reset and step share keys)."""
     return dict.fromkeys(REWARD_TERMS, 0.0)
+
+
+def reward_terms_batch(
+    weights: RewardConfig,
+    previous_goal_distance: np.ndarray,
+    goal_distance: np.ndarray,
+    reached_goal: np.ndarray,
+    failed: np.ndarray,
+    actions: np.ndarray,
+    surface_clearance: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """:func:`reward_terms` for ``B`` envs at once: each term is a (B,) array.
+
+    Args: as :func:`reward_terms`, each with a leading batch axis (``actions`` (B, 4)).
+    """
+    closeness = np.maximum(
+        0.0, 1.0 - np.maximum(surface_clearance, 0.0) / weights.proximity_distance
+    )
+    effort = np.array([float(np.dot(action, action)) for action in actions])
+    batch = goal_distance.shape[0]
+    return {
+        "progress": weights.progress * (previous_goal_distance - goal_distance),
+        "success": np.where(reached_goal, weights.success, 0.0),
+        "collision": np.where(failed, -weights.collision, 0.0),
+        "control_effort": -weights.control_effort * effort,
+        "proximity": -weights.proximity * closeness,
+        "time": np.full(batch, -weights.time),
+    }

@@ -121,3 +121,87 @@ def observe(
         position[i] = min(max(state[i], position_low[i]), position_high[i])
         velocity[i] = min(max(state[3 + i], -velocity_bound), velocity_bound)
     return points, hits, ranges, position, velocity, quaternion_from_euler(roll, pitch, yaw)
+
+
+@njit(cache=True)
+def advance_batch(
+    states: np.ndarray,
+    commands: np.ndarray,
+    gravity: float,
+    drag: np.ndarray,
+    tau_att: float,
+    dt: float,
+    substeps: int,
+    trees: np.ndarray,
+    tree_counts: np.ndarray,
+    spacing: float,
+    body_directions: np.ndarray,
+    max_range: float,
+    position_low: np.ndarray,
+    position_high: np.ndarray,
+    velocity_bound: float,
+    acceleration: np.ndarray,
+    rotor_acceleration: np.ndarray,
+    end_clearance: np.ndarray,
+    swept: np.ndarray,
+    points: np.ndarray,
+    hits: np.ndarray,
+    ranges: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    quaternion: np.ndarray,
+) -> None:
+    """:func:`advance` then :func:`observe` for ``B`` independent vehicles, in one call.
+
+    The same arithmetic as the single-vehicle functions, so a batch row equals what one
+    env computes, bit for bit (``tests/test_vec_env.py``). One call for the whole batch
+    removes the per-env Python work of ``env.step``, which was two thirds of a training
+    step. Serial on purpose: numba's threads gave about 5% with a passive OpenMP wait
+    policy and lost a quarter with the default spinning one, next to torch's threads.
+
+    Args:
+        states: (B, 9) states, overwritten with the new states.
+        commands: (B, 4) [thrust / mass (m/s^2), roll (rad), pitch (rad), yaw rate (rad/s)].
+        trees: (B, T, 4) each row's trunks, zero-padded after its ``tree_counts[b]`` first.
+        acceleration, ..., quaternion: preallocated outputs, row b for vehicle b:
+            acceleration (B, 3) and rotor acceleration (B, 3) [m/s^2], end and swept
+            clearance (B,) [m] (as :func:`advance`), then as :func:`observe`: points
+            (B, N, 3) float32, hits (B, N) float32, ranges (B, N), position (B, 3) float32,
+            velocity (B, 3) float32, quaternion (B, 4).
+    """
+    for b in range(states.shape[0]):
+        forest = trees[b, : tree_counts[b]]
+        state = _integrate(
+            states[b],
+            commands[b, 0],
+            commands[b, 1],
+            commands[b, 2],
+            commands[b, 3],
+            gravity,
+            drag,
+            tau_att,
+            dt,
+            substeps,
+            acceleration[b],
+            rotor_acceleration[b],
+        )
+        end_clearance[b] = _clearance_kernel(forest, state[0:3])
+        swept[b] = swept_clearance(forest, states[b, 0:3], state[0:3], spacing)
+        states[b] = state
+        roll, pitch, yaw = state[6], state[7], state[8]
+        _scan_kernel(
+            state[0:3],
+            rotation_matrix(roll, pitch, yaw),
+            forest,
+            body_directions,
+            max_range,
+            ranges[b],
+            points[b],
+            hits[b],
+        )
+        for i in range(3):
+            position[b, i] = min(max(state[i], position_low[i]), position_high[i])
+            velocity[b, i] = min(max(state[3 + i], -velocity_bound), velocity_bound)
+        q = quaternion_from_euler(roll, pitch, yaw)
+        for i in range(4):
+            quaternion[b, i] = q[i]

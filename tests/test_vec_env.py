@@ -1,0 +1,113 @@
+"""BatchedVecEnv against the independent answer: SB3's DummyVecEnv over the same envs."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from train.envs import DensityCurriculum
+from uav_nav_gym.config import EnvConfig, LidarConfig, with_forest
+from uav_nav_gym.config import preset as env_preset
+from uav_nav_gym.env import UAVForestEnv
+from uav_nav_gym.vec_env import BatchedVecEnv
+
+DEFAULT = env_preset("default")
+NOISY = dataclasses.replace(
+    DEFAULT, lidar=dataclasses.replace(DEFAULT.lidar, range_noise_std=0.05, dropout=0.1)
+)
+
+
+def _pair(config: EnvConfig, count: int, seed: int) -> tuple[DummyVecEnv, BatchedVecEnv]:
+    def build() -> gym.Env:
+        return DensityCurriculum(UAVForestEnv(config=config))
+
+    reference, batched = DummyVecEnv([build] * count), BatchedVecEnv([build] * count)
+    reference.seed(seed)
+    batched.seed(seed)
+    return reference, batched
+
+
+def _assert_same_step(expected: tuple, got: tuple, step: int) -> None:
+    obs_a, rewards_a, dones_a, infos_a = expected
+    obs_b, rewards_b, dones_b, infos_b = got
+    for key in obs_a:
+        assert np.array_equal(obs_a[key], obs_b[key]), f"step {step}: obs[{key!r}] differs"
+    assert np.array_equal(dones_a, dones_b), f"step {step}: dones differ"
+    assert np.array_equal(rewards_a, rewards_b), f"step {step}: rewards differ"
+    for info_a, info_b in zip(infos_a, infos_b, strict=True):
+        assert set(info_a) == set(info_b), f"step {step}: info keys {set(info_a) ^ set(info_b)}"
+        for key, value in info_a.items():
+            if key == "terminal_observation":
+                for name, array in value.items():
+                    assert np.array_equal(array, info_b[key][name]), f"step {step}: {name}"
+            else:
+                assert np.array_equal(value, info_b[key]), f"step {step}: info[{key!r}]"
+
+
+@pytest.mark.parametrize("config", [DEFAULT, NOISY], ids=["noiseless", "noisy-lidar"])
+def test_batched_steps_equal_dummy_vec_env_bit_for_bit_across_episodes(config):
+    reference, batched = _pair(config, count=5, seed=11)
+    obs_a, obs_b = reference.reset(), batched.reset()
+    for key in obs_a:
+        assert np.array_equal(obs_a[key], obs_b[key])
+    rng = np.random.default_rng(3)
+    episodes_ended = 0
+    for step in range(400):
+        # Aggressive enough that episodes end (collisions, leaving the volume) and reset.
+        actions = rng.uniform(-0.7, 0.7, (5, 4)).astype(np.float32)
+        actions[:, 0] += 0.05
+        expected, got = reference.step(actions), batched.step(actions)
+        _assert_same_step(expected, got, step)
+        episodes_ended += int(expected[2].sum())
+    assert episodes_ended >= 5, "the comparison must cover automatic resets"
+
+
+def test_envs_with_different_forests_and_tree_counts_still_match():
+    reference, batched = _pair(DEFAULT, count=3, seed=0)
+    for vec_env in (reference, batched):
+        vec_env.env_method("set_density", 0.02, indices=[0])
+        vec_env.env_method("set_density", 0.25, indices=[2])
+    reference.reset()
+    batched.reset()
+    counts = [len(env.unwrapped.forest.trees) for env in batched.envs]
+    assert counts[0] < counts[1] < counts[2], counts
+    rng = np.random.default_rng(0)
+    for step in range(200):
+        actions = rng.uniform(-0.3, 0.3, (3, 4)).astype(np.float32)
+        _assert_same_step(reference.step(actions), batched.step(actions), step)
+
+
+def test_bad_actions_raise_before_any_env_moves():
+    reference, batched = _pair(DEFAULT, count=2, seed=0)
+    reference.reset()
+    batched.reset()
+    hover = np.zeros((2, 4), np.float32)
+    batched.step(hover)
+    with pytest.raises(ValueError, match=r"expected \(2, 4\)"):
+        batched.step(np.zeros((2, 3), np.float32))
+    bad = np.zeros((2, 4), np.float32)
+    bad[1, 2] = np.nan
+    with pytest.raises(ValueError, match=r"envs \[1\] contain NaN"):
+        batched.step(bad)
+    # The failed calls changed nothing: the next step is the reference's second step.
+    reference.step(hover)
+    _assert_same_step(reference.step(hover), batched.step(hover), step=2)
+
+
+def test_mixed_sensors_or_foreign_envs_are_rejected_clearly():
+    other = dataclasses.replace(DEFAULT, lidar=LidarConfig(channels=8, azimuth_bins=30))
+    with pytest.raises(ValueError, match="only the forest may differ"):
+        BatchedVecEnv([lambda: UAVForestEnv(config=DEFAULT), lambda: UAVForestEnv(config=other)])
+    with pytest.raises(ValueError, match="steps only UAVForest-v0 envs"):
+        BatchedVecEnv([lambda: gym.make("CartPole-v1")])
+    # Only the forest differs: accepted.
+    BatchedVecEnv(
+        [
+            lambda: UAVForestEnv(config=DEFAULT),
+            lambda: UAVForestEnv(config=with_forest(DEFAULT, density=0.2)),
+        ]
+    )

@@ -1,0 +1,252 @@
+"""A stable-baselines3 ``VecEnv`` that steps many ``UAVForest-v0`` envs in one compiled call.
+
+:class:`BatchedVecEnv` behaves like SB3's ``DummyVecEnv`` over the same envs (same seeds
+give the same observations, rewards, dones and infos, bit for bit; see
+``tests/test_vec_env.py``), but one step of all ``B`` envs is a single numba call
+(:func:`uav_nav_gym.simulation.advance_batch`) spread over the machine's cores, instead of
+``B`` Python ``env.step`` calls on one core. That is what PPO training needs on a 2-core
+machine: see ``benchmarks/bench_training.py``.
+
+What stays per env: ``reset`` (forest generation is Python and runs once per episode)
+and lidar noise (drawn from each env's own ``np_random`` in the same order as
+:class:`~uav_nav_gym.env.UAVForestEnv`). The sub-envs' own ``step`` is never called:
+their vehicle state lives in this class between resets, so read per-env state from the
+infos, not from the sub-envs. Their forest, spaces and wrapper methods (for example a
+curriculum's ``set_density`` through ``env_method``) work as usual.
+
+Episode statistics (``info["episode"]``) come from SB3's ``VecMonitor`` on top, not from
+a ``Monitor`` around each env (whose ``step`` would never run).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+
+from uav_nav_gym import dynamics, rewards, sensors, simulation
+from uav_nav_gym.actions import actions_to_commands
+from uav_nav_gym.config import EnvConfig
+from uav_nav_gym.env import COLLISION_SAMPLE_SPACING, VELOCITY_BOUND, UAVForestEnv
+
+# Config fields that must agree across the batch (one compiled call shares them); the
+# forest may differ, e.g. a density curriculum per env.
+_SHARED_FIELDS: tuple[str, ...] = (
+    "vehicle", "lidar", "reward", "control_period", "physics_rate", "time_limit",
+    "goal_radius", "flight_volume",
+)  # fmt: skip
+
+
+def _shared_settings(config: EnvConfig) -> tuple[Any, ...]:
+    return tuple(getattr(config, name) for name in _SHARED_FIELDS)
+
+
+class BatchedVecEnv(DummyVecEnv):
+    """``DummyVecEnv`` whose ``step`` advances every env in one parallel compiled call.
+
+    Args:
+        env_fns: callables returning the envs; each must be a ``UAVForestEnv`` or a
+            wrapper of one (``env.unwrapped``), and all must share the vehicle, lidar,
+            reward, timing, goal radius and flight volume (the forest may differ).
+
+    Raises:
+        ValueError: if an env is not a UAVForestEnv or the shared settings differ.
+    """
+
+    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]]) -> None:
+        super().__init__(list(env_fns))
+        self._bases: list[UAVForestEnv] = []
+        for index, env in enumerate(self.envs):
+            base = env.unwrapped
+            if not isinstance(base, UAVForestEnv):
+                raise ValueError(
+                    f"env {index} is a {type(base).__name__}: BatchedVecEnv steps only "
+                    "UAVForest-v0 envs; use DummyVecEnv for other envs."
+                )
+            self._bases.append(base)
+        config = self._bases[0].config
+        for index, base in enumerate(self._bases[1:], start=1):
+            if _shared_settings(base.config) != _shared_settings(config):
+                raise ValueError(
+                    f"env {index} has different {', '.join(_SHARED_FIELDS)} from env 0: a "
+                    "batch shares them; only the forest may differ between envs."
+                )
+        self._config = config
+        lead = self._bases[0]
+        self._directions = lead._body_directions
+        self._obs_low, self._obs_high = lead._obs_low, lead._obs_high
+        self._volume_low, self._volume_high = lead._volume_low, lead._volume_high
+        n = self.num_envs
+        self._states = np.zeros((n, dynamics.STATE_DIM))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._goal_distance = np.zeros(n)
+        self._goals = np.zeros((n, 3))
+        self._tree_counts = np.zeros(n, dtype=np.int64)
+        self._trees = np.zeros((n, 1, 4))
+        self._noisy = config.lidar.range_noise_std > 0 or config.lidar.dropout > 0
+
+    # ------------------------------------------------------------------ resets
+    def reset(self) -> VecEnvObs:
+        obs = super().reset()
+        for index in range(self.num_envs):
+            self._load(index)
+        return obs
+
+    def _load(self, index: int) -> None:
+        """Copy env ``index``'s freshly reset episode (state, forest, goal) into the batch."""
+        base = self._bases[index]
+        trees = base.forest.trees
+        if trees.shape[0] > self._trees.shape[1]:
+            grown = np.zeros((self.num_envs, trees.shape[0], 4))
+            grown[:, : self._trees.shape[1]] = self._trees
+            self._trees = grown
+        self._trees[index, : trees.shape[0]] = trees
+        self._tree_counts[index] = trees.shape[0]
+        self._states[index] = base._state
+        self._steps[index] = 0
+        self._goal_distance[index] = base._goal_distance
+        self._goals[index] = base.forest.goal
+
+    # ------------------------------------------------------------------ step
+    def step_wait(self) -> VecEnvStepReturn:
+        config = self._config
+        vehicle = config.vehicle
+        n = self.num_envs
+        actions = np.asarray(self.actions, dtype=np.float64).reshape(n, -1)
+        if actions.shape[1] != 4:
+            raise ValueError(
+                f"actions have shape {np.shape(self.actions)}: expected ({n}, 4), one "
+                "[thrust, roll, pitch, yaw_rate] row in [-1, 1] per env."
+            )
+        finite = np.isfinite(actions).all(axis=1)
+        if not finite.all():
+            raise ValueError(
+                f"actions of envs {np.flatnonzero(~finite).tolist()} contain NaN or inf; "
+                "no env was stepped."
+            )
+        clipped = np.clip(actions, -1.0, 1.0)
+        commands = actions_to_commands(clipped, vehicle)
+        thrust = commands[:, 0].copy()
+        commands[:, 0] /= vehicle.mass
+
+        states = self._states.copy()
+        rays = self._directions.shape[0]
+        acceleration = np.empty((n, 3))
+        rotor_acceleration = np.empty((n, 3))
+        end_clearance = np.empty(n)
+        swept = np.empty(n)
+        ranges = np.empty((n, rays))
+        quaternion = np.empty((n, 4))
+        points, hits = self.buf_obs["points"], self.buf_obs["hits"]
+        position32, velocity32 = self.buf_obs["position"], self.buf_obs["velocity"]
+        simulation.advance_batch(
+            states,
+            commands,
+            vehicle.gravity,
+            np.asarray(vehicle.drag, dtype=np.float64),
+            vehicle.attitude_time_constant,
+            config.control_period / config.substeps,
+            config.substeps,
+            self._trees,
+            self._tree_counts,
+            COLLISION_SAMPLE_SPACING,
+            self._directions,
+            config.lidar.max_range,
+            self._obs_low,
+            self._obs_high,
+            VELOCITY_BOUND,
+            acceleration,
+            rotor_acceleration,
+            end_clearance,
+            swept,
+            points,
+            hits,
+            ranges,
+            position32,
+            velocity32,
+            quaternion,
+        )
+        self.buf_obs["attitude"][:] = quaternion
+        # The infos hold views of `states`; resets write into the copy kept for next step.
+        self._states = states.copy()
+        self._steps += 1
+        if self._noisy:
+            for index, base in enumerate(self._bases):
+                points[index], hits[index] = sensors.apply_noise(
+                    ranges[index], hits[index], config.lidar, self._directions, base.np_random
+                )
+
+        position = states[:, dynamics.POSITION_SLICE]
+        radius = vehicle.radius
+        collision = (swept < radius) | (position[:, 2] < radius)
+        out_of_bounds = ((position < self._volume_low) | (position > self._volume_high)).any(1)
+        offset = self._goals - position
+        goal_distance = np.sqrt(
+            offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] + offset[:, 2] * offset[:, 2]
+        )
+        success = (goal_distance <= config.goal_radius) & ~collision
+        terminated = collision | out_of_bounds | success
+        truncated = ~terminated & (self._steps >= config.max_steps)
+        terms = rewards.reward_terms_batch(
+            config.reward,
+            self._goal_distance,
+            goal_distance,
+            reached_goal=success,
+            failed=collision | out_of_bounds,
+            actions=clipped,
+            surface_clearance=end_clearance - radius,
+        )
+        self._goal_distance = goal_distance
+        reward = np.zeros(n)
+        for values in terms.values():
+            reward = reward + values
+        self.buf_rews[:] = reward
+        self.buf_dones[:] = terminated | truncated
+        times = self._steps * config.control_period
+        term_items = [(f"reward_{name}", values.tolist()) for name, values in terms.items()]
+        lists = {
+            "time": times.tolist(),
+            "thrust": thrust.tolist(),
+            "clearance": end_clearance.tolist(),
+            "goal_distance": goal_distance.tolist(),
+            "collision": collision.tolist(),
+            "out_of_bounds": out_of_bounds.tolist(),
+            "is_success": success.tolist(),
+        }
+        for index in range(n):
+            info: dict[str, Any] = {
+                "time": lists["time"][index],
+                "position": states[index, dynamics.POSITION_SLICE],
+                "velocity": states[index, dynamics.VELOCITY_SLICE],
+                "acceleration": acceleration[index],
+                "rotor_acceleration": rotor_acceleration[index],
+                "euler": states[index, dynamics.EULER_SLICE],
+                "attitude": quaternion[index],
+                "thrust": lists["thrust"][index],
+                "clearance": lists["clearance"][index],
+                "goal_distance": lists["goal_distance"][index],
+                "collision": lists["collision"][index],
+                "out_of_bounds": lists["out_of_bounds"][index],
+                "is_success": lists["is_success"][index],
+            }
+            for key, values in term_items:
+                info[key] = values[index]
+            info["TimeLimit.truncated"] = bool(truncated[index])
+            self.buf_infos[index] = info
+        for index in np.flatnonzero(self.buf_dones):
+            self.buf_infos[index]["terminal_observation"] = {
+                key: value[index].copy() for key, value in self.buf_obs.items()
+            }
+            obs, self.reset_infos[index] = self.envs[index].reset()
+            self._save_obs(index, obs)
+            self._load(index)
+        return (
+            self._obs_from_buf(),
+            np.copy(self.buf_rews),
+            np.copy(self.buf_dones),
+            list(self.buf_infos),
+        )
