@@ -3,8 +3,12 @@ solved with finite-difference gradients from a cold start, side by side in one r
 
 Run: .venv/bin/python benchmarks/bench_mpc.py [--preset paper] [--every 5]
 
-The MPC flies one episode; every decision is timed. The problems it solved are recorded
-and every ``--every``-th one is solved again by the finite-difference cold-start baseline.
+The MPC flies one episode; every decision is timed. The problems it solved (with the warm
+start it used) are recorded, and every ``--every``-th one is then solved twice more,
+interleaved so both see the same machine state: (a) with analytic gradients from that
+warm start, as in flight, and (b) by the finite-difference cold-start baseline. Each is
+timed ``--repeats`` times and the fastest kept (as ``timeit`` advises: slower repeats
+measure the machine's other work, not the solver).
 """
 
 from __future__ import annotations
@@ -24,10 +28,11 @@ class _RecordingSolver:
 
     def __init__(self, solver):
         self.solver = solver
-        self.problems: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
 
     def solve(self, x0, reference, obstacles, warm_start=None, **kwargs):
-        self.problems.append((x0.copy(), reference.copy(), obstacles.copy()))
+        warm = None if warm_start is None else np.array(warm_start, copy=True)
+        self.problems.append((x0.copy(), reference.copy(), obstacles.copy(), warm))
         return self.solver.solve(x0, reference, obstacles, warm_start, **kwargs)
 
     def __getattr__(self, name):
@@ -46,6 +51,7 @@ def main() -> None:
     parser.add_argument("--preset", default="paper")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--every", type=int, default=5, help="re-solve every k-th problem")
+    parser.add_argument("--repeats", type=int, default=3, help="timings per re-solve (min)")
     args = parser.parse_args()
 
     env = UAVForestEnv(preset=args.preset)
@@ -60,13 +66,11 @@ def main() -> None:
     recorder.problems.clear()
     columns = ("decision_time_s", "map_time_s", "jps_time_s", "solve_time_s")
     timings: dict[str, list[float]] = {name: [] for name in columns}
-    warm_solve: list[float] = []
     terminated = truncated = False
     while not (terminated or truncated):
         action = policy.act(obs)
         for name in columns:
             timings[name].append(policy.diagnostics[name] * 1e3)
-        warm_solve.append(policy.diagnostics["solve_time_s"] * 1e3)
         obs, _, terminated, truncated, info = env.step(action)
 
     cold: list[float] = []
@@ -74,11 +78,22 @@ def main() -> None:
     solver = recorder.solver
     with _blas_controller().limit(limits=1, user_api="blas"):
         for index in range(0, len(recorder.problems), args.every):
-            x0, reference, obstacles = recorder.problems[index]
-            started = time.perf_counter()
-            solver.solve(x0, reference, obstacles, None, analytic_gradients=False)
-            cold.append((time.perf_counter() - started) * 1e3)
-            warm_subset.append(warm_solve[index])
+            x0, reference, obstacles, warm = recorder.problems[index]
+            fastest = [np.inf, np.inf]
+            for _ in range(args.repeats):
+                for variant, analytic in enumerate((True, False)):
+                    started = time.perf_counter()
+                    solver.solve(
+                        x0,
+                        reference,
+                        obstacles,
+                        warm if analytic else None,
+                        analytic_gradients=analytic,
+                    )
+                    elapsed = (time.perf_counter() - started) * 1e3
+                    fastest[variant] = min(fastest[variant], elapsed)
+            warm_subset.append(fastest[0])
+            cold.append(fastest[1])
     cold_ms, warm_ms = np.array(cold), np.array(warm_subset)
 
     outcome = "success" if info["is_success"] else "failure"
@@ -91,11 +106,11 @@ def main() -> None:
     print(_row("  map update", np.array(timings["map_time_s"])))
     print(_row("  JPS (when replanning) + path check", np.array(timings["jps_time_s"])))
     print(_row("  SLSQP, analytic gradients, warm start", np.array(timings["solve_time_s"])))
-    print(_row("same problems: analytic + warm (subset)", warm_ms))
-    print(_row("same problems: finite diff. + cold start", cold_ms))
+    print(_row("re-solved: analytic + warm start (a)", warm_ms))
+    print(_row("same problems: finite diff. + cold (b)", cold_ms))
     print(
-        f"speed-up of analytic+warm over finite-difference+cold (median): "
-        f"{np.median(cold_ms) / np.median(warm_ms):.1f}x  (targets: decision <= 10 ms median, "
+        f"speed-up (b)/(a): median {np.median(cold_ms) / np.median(warm_ms):.1f}x, per-problem "
+        f"median {np.median(cold_ms / warm_ms):.1f}x  (targets: decision <= 10 ms median, "
         "<= 50 ms p99; speed-up >= 20x)"
     )
 

@@ -95,7 +95,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -479,16 +479,21 @@ class MpcProblem:
         )
 
     def constraint_jacobian(self, u: np.ndarray) -> np.ndarray:
-        """(2P, 3P) Jacobian of :meth:`constraints`."""
+        """(2P, 3P) Jacobian of :meth:`constraints`.
+
+        The model acts on each axis separately, so ``d v_k,i / d u_j,i'`` is zero unless
+        ``i = i'``: row k is ``-2 v_k,i`` times those per-axis gains, a broadcast product
+        (the dense contraction with ``Gamma`` was most of this function's time).
+        """
         s = self._s
-        v = (self._v_free + s._g_v @ u).reshape(-1, 3)
-        a = (self._a_free + s._g_a @ u).reshape(-1, 3)
-        return np.concatenate(
-            (
-                -2.0 * np.einsum("ki,kin->kn", v, s._g_v3),
-                -2.0 * np.einsum("ki,kin->kn", a, s._g_a3),
-            )
-        )
+        horizon = s.parameters.horizon
+        v = (self._v_free + s._g_v @ u).reshape(horizon, 1, 3)
+        a = (self._a_free + s._g_a @ u).reshape(horizon, 1, 3)
+        jacobian = np.empty((2 * horizon, horizon, 3))
+        np.multiply(v, s._g_v_axis, out=jacobian[:horizon])
+        np.multiply(a, s._g_a_axis, out=jacobian[horizon:])
+        jacobian *= -2.0
+        return jacobian.reshape(2 * horizon, horizon * INPUT_DIM)
 
     def first_step_infeasibility(self) -> str | None:
         """Why no jerk within ``u_max`` can satisfy the step-1 speed or acceleration bound,
@@ -497,12 +502,12 @@ class MpcProblem:
         input's reach."""
         s = self._s
         prm = s.parameters
-        for name, rows, free, bound, unit in (
-            ("v", VELOCITY, self._v_free[:3], prm.max_speed, "m/s"),
-            ("a", ACCELERATION, self._a_free[:3], prm.max_acceleration, "m/s^2"),
+        for name, free, reach, bound, unit in (
+            ("v", self._v_free[:3], s._first_step_reach[0], prm.max_speed, "m/s"),
+            ("a", self._a_free[:3], s._first_step_reach[1], prm.max_acceleration, "m/s^2"),
         ):
-            reach = np.abs(np.diag(s.B[rows])) * prm.max_jerk
-            smallest = float(np.linalg.norm(np.maximum(np.abs(free) - reach, 0.0)))
+            shrunk = [max(abs(float(f)) - r, 0.0) for f, r in zip(free, reach, strict=True)]
+            smallest = math.sqrt(sum(c * c for c in shrunk))
             if smallest > bound + prm.constraint_tolerance:
                 return (
                     f"infeasible initial state: |{name}_1| >= {smallest:.3g} {unit} > "
@@ -514,12 +519,12 @@ class MpcProblem:
         """Largest violation of the speed [m/s], acceleration [m/s^2] and jerk [m/s^3]
         bounds by ``inputs`` (P, 3) and ``states`` (P, 9); <= 0 means feasible."""
         prm = self._s.parameters
-        return float(
-            max(
-                np.max(np.linalg.norm(states[:, VELOCITY], axis=1)) - prm.max_speed,
-                np.max(np.linalg.norm(states[:, ACCELERATION], axis=1)) - prm.max_acceleration,
-                np.max(np.abs(inputs)) - prm.max_jerk,
-            )
+        speed2 = float((states[:, VELOCITY] ** 2).sum(axis=1).max())
+        acceleration2 = float((states[:, ACCELERATION] ** 2).sum(axis=1).max())
+        return max(
+            math.sqrt(speed2) - prm.max_speed,
+            math.sqrt(acceleration2) - prm.max_acceleration,
+            float(np.abs(inputs).max()) - prm.max_jerk,
         )
 
 
@@ -566,12 +571,24 @@ class MpcSolver:
         self._g_a = np.ascontiguousarray(gamma[:, ACCELERATION].reshape(n_u, n_u))
         self._g_pv = np.vstack((self._g_p, self._g_v))
         self._g_pv_t = np.ascontiguousarray(self._g_pv.T)
-        self._g_v3 = self._g_v.reshape(horizon, 3, n_u)
-        self._g_a3 = self._g_a.reshape(horizon, 3, n_u)
+        # Per-axis gains [k, j, i] = d v_k,i / d u_j,i (and for a): the model never couples
+        # axes (A and B are per-axis), which constraint_jacobian relies on.
+        g_v3 = self._g_v.reshape(horizon, 3, horizon, 3)
+        g_a3 = self._g_a.reshape(horizon, 3, horizon, 3)
+        for coupled in (g_v3, g_a3):
+            off_axis = coupled * (1.0 - np.eye(3))[None, :, None, :]
+            assert not off_axis.any(), "the discrete model must act on each axis separately"
+        self._g_v_axis = np.ascontiguousarray(np.einsum("kiji->kji", g_v3))
+        self._g_a_axis = np.ascontiguousarray(np.einsum("kiji->kji", g_a3))
         # Largest distance jerk within the bounds can move p_k from its free response:
         # sqrt(3) * u_max * (k tau)^3 / 6 (bang-bang on every axis), used to drop far points.
         times = prm.period * np.arange(1, horizon + 1)
         self._reach = math.sqrt(3.0) * prm.max_jerk * times**3 / 6.0
+        # Per-axis reach of v_1 and a_1 within the jerk bound (first_step_infeasibility).
+        self._first_step_reach = tuple(
+            (np.abs(np.diag(self.B[rows])) * prm.max_jerk).tolist()
+            for rows in (VELOCITY, ACCELERATION)
+        )
         self._bounds = scipy.optimize.Bounds(
             np.full(n_u, -prm.max_jerk), np.full(n_u, prm.max_jerk)
         )
@@ -684,9 +701,9 @@ class MpcSolver:
         failure = problem.first_step_infeasibility()
         iterations = 0
         if failure is None:
-            outcome = self._minimise(problem, guess, analytic_gradients)
+            outcome = self._minimise(problem, guess, analytic_gradients, start)
             if isinstance(outcome, MpcSolution):
-                return replace(outcome, solve_time_s=time.perf_counter() - start)
+                return outcome
             failure, iterations = outcome
 
         prm = self.parameters
@@ -710,9 +727,14 @@ class MpcSolver:
         )
 
     def _minimise(
-        self, problem: MpcProblem, guess: np.ndarray | None, analytic_gradients: bool
+        self,
+        problem: MpcProblem,
+        guess: np.ndarray | None,
+        analytic_gradients: bool,
+        start: float,
     ) -> MpcSolution | tuple[str, int]:
-        """The minimiser's accepted solution, or (what went wrong, iterations)."""
+        """The minimiser's accepted solution (timed from ``start``, a ``perf_counter``
+        reading), or (what went wrong, iterations)."""
         prm = self.parameters
         horizon = prm.horizon
         kwargs: dict[str, Any] = {
@@ -751,7 +773,12 @@ class MpcSolver:
         # SLSQP may overshoot the bounds by rounding; the controller must not.
         inputs = np.clip(inputs.reshape(horizon, INPUT_DIM), -prm.max_jerk, prm.max_jerk)
         states = problem.predict(inputs)
-        cost = problem.cost(inputs.ravel())
+        reported = getattr(result, "fun", None)
+        # On success SLSQP's last value is the cost at its x; recompute if the clip moved x.
+        if converged and isinstance(reported, float) and np.array_equal(inputs.ravel(), result.x):
+            cost = reported
+        else:
+            cost = problem.cost(inputs.ravel())
         if not (math.isfinite(cost) and np.all(np.isfinite(states))):
             return f"non-finite cost or states ({message})", iterations
         violation = problem.max_violation(inputs, states)
@@ -769,7 +796,7 @@ class MpcSolver:
             success=converged,
             status=message,
             iterations=iterations,
-            solve_time_s=0.0,
+            solve_time_s=time.perf_counter() - start,
             fallback=None,
             max_violation=violation,
         )
