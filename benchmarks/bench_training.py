@@ -92,7 +92,12 @@ def main() -> None:
         rows.append((f"{kind} + PPO", num_envs, training_throughput(hp, args.rollouts)))
     print(f"{'setting':<24} {'envs':>5} {'env steps/s':>12} {'collect us':>11} {'update us':>10}")
     for name, num_envs, (rate, collect, update) in rows:
-        print(f"{name:<24} {num_envs:>5} {rate:>12,.0f} {collect:>11.1f} {update:>10.1f}")
+        split = (
+            f"{collect:>11.1f} {update:>10.1f}"
+            if math.isfinite(collect)
+            else f"{'-':>11} {'-':>10}"
+        )
+        print(f"{name:<24} {num_envs:>5} {rate:>12,.0f} {split}")
     print(
         f"(default preset, {ROLLOUT:,}-sample rollouts, batch {base.batch_size}, "
         f"{base.n_epochs} epochs, torch threads {base.torch_threads}, {args.rollouts} timed "

@@ -4,7 +4,7 @@ The agent sees exactly what the MPC and APF see (the env's ``Dict`` observation)
 processing happens here, so a saved model needs no observation wrapper. The processing has
 two stages:
 
-**Encoding** (no learnable parameters, compiled with numba, :func:`encode_observations`),
+**Encoding** (no learnable parameters, compiled with numba, :class:`ObservationEncoder`),
 per sample:
 
 - *Lidar* (``points`` (N, 3) body frame [m], ``hits`` (N,) in {0, 1}): a return counts if
@@ -21,9 +21,10 @@ per sample:
   plus ``up_B`` (roll and pitch), the position within the flight volume (the geofence) and
   the heading's cosine and sine: 15 numbers.
 
-One compiled pass over the 1,440 rays costs about a microsecond per sample, against about
-30 for the same arithmetic as torch tensor operations on one CPU thread; since PPO's update
-re-encodes every sample in every epoch, this was most of the training time.
+One compiled pass over the 1,440 rays costs about 2 us per sample, against 14-30 us for
+the same arithmetic as torch tensor operations on one CPU thread (which had been most of
+PPO's update time, since the update re-encodes every sample in every epoch; training now
+also stores the encodings, see ``train/buffers.py``).
 
 **Networks**: a two-layer MLP on the azimuth profile and a one-layer MLP on the state;
 the output is their concatenation, ``(B, lidar_features + state_features)``.

@@ -38,7 +38,7 @@ class PpoHyperparameters:
             env). They give the same transitions; ``"batched"`` is the fastest by far on
             the 2-core reference machine (see ``benchmarks/bench_training.py``).
         torch_threads: torch intra-op threads. 1: the networks are tiny, so extra threads
-            only add synchronisation overhead and steal the core the env needs.
+            only add synchronisation overhead (2 threads halved the throughput).
         n_steps: steps per env per rollout (rollout = ``n_steps * num_envs`` samples).
         batch_size: minibatch size for the gradient steps.
         n_epochs: passes over each rollout.
@@ -141,7 +141,8 @@ class PpoHyperparameters:
 
 
 PRESETS: dict[str, PpoHyperparameters] = {
-    # The shipped model's run: 3.0M steps, 33 minutes at ~1,500 steps/s on the shared 2 cores.
+    # The shipped model's run: 3.0M steps in 8 minutes (6,300 steps/s with the held-out
+    # evaluations) on the 2-core reference machine.
     "full": PpoHyperparameters(),
     # A quick look at whether learning starts (a few minutes).
     "short": PpoHyperparameters(total_timesteps=500_000, eval_freq=100_000, eval_episodes=20),

@@ -6,7 +6,11 @@ Outputs in ``--out`` (default ``runs/ppo``): TensorBoard logs (``tb/``), checkpo
 hyperparameters, steps, wall time, throughput, best held-out success).
 
 What is trained: stable-baselines3 PPO with :class:`planners.ppo_features.LidarGoalExtractor`
-on the env's raw ``Dict`` observation, with the training reward of
+on the env's raw ``Dict`` observation (policy class
+:class:`planners.ppo_features.LidarActorCriticPolicy`; during training the rollout buffer
+:class:`train.buffers.EncodedRolloutBuffer` keeps each sample's parameter-free encoding
+instead of its point cloud), stepping ``num_envs`` envs in one compiled call
+(:class:`uav_nav_gym.vec_env.BatchedVecEnv`), with the training reward of
 :func:`train.envs.training_config` and a tree-density curriculum; held-out evaluations fly
 the *default* env (``preset="default"``, default reward) on seeds from ``EVAL_SEED_OFFSET``.
 
