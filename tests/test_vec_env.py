@@ -111,3 +111,10 @@ def test_mixed_sensors_or_foreign_envs_are_rejected_clearly():
             lambda: UAVForestEnv(config=with_forest(DEFAULT, density=0.2)),
         ]
     )
+
+
+def test_rendering_is_refused_with_an_explanation():
+    _, batched = _pair(DEFAULT, count=1, seed=0)
+    batched.reset()
+    with pytest.raises(NotImplementedError, match="does not render"):
+        batched.get_images()

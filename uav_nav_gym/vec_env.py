@@ -89,6 +89,14 @@ class BatchedVecEnv(DummyVecEnv):
         self._trees = np.zeros((n, 1, 4))
         self._noisy = config.lidar.range_noise_std > 0 or config.lidar.dropout > 0
 
+    def get_images(self) -> list[np.ndarray | None]:
+        """Not supported: the sub-envs never step, so their renderers would show stale
+        trajectories. Render a separate ``UAVForestEnv(render_mode="rgb_array")``."""
+        raise NotImplementedError(
+            "BatchedVecEnv does not render: its sub-envs hold no trajectory. Record frames "
+            "from a separate UAVForestEnv(render_mode='rgb_array') on the same seed."
+        )
+
     # ------------------------------------------------------------------ resets
     def reset(self) -> VecEnvObs:
         obs = super().reset()
