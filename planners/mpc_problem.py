@@ -495,6 +495,26 @@ class MpcProblem:
         jacobian *= -2.0
         return jacobian.reshape(2 * horizon, horizon * INPUT_DIM)
 
+    # SLSQP works on scaled inputs z = U / scale (see MpcSolver): the functions above in z.
+    def scaled_cost(self, z: np.ndarray) -> float:
+        """:meth:`cost` of ``U = scale * z``."""
+        return self.cost(self._s._scale * z)
+
+    def scaled_cost_and_gradient(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        """:meth:`cost_and_gradient` of ``U = scale * z``, the gradient with respect to z."""
+        scale = self._s._scale
+        cost, gradient = self.cost_and_gradient(scale * z)
+        return cost, gradient * scale
+
+    def scaled_constraints(self, z: np.ndarray) -> np.ndarray:
+        """:meth:`constraints` of ``U = scale * z``."""
+        return self.constraints(self._s._scale * z)
+
+    def scaled_constraint_jacobian(self, z: np.ndarray) -> np.ndarray:
+        """:meth:`constraint_jacobian` of ``U = scale * z``, with respect to z."""
+        scale = self._s._scale
+        return self.constraint_jacobian(scale * z) * scale
+
     def first_step_infeasibility(self) -> str | None:
         """Why no jerk within ``u_max`` can satisfy the step-1 speed or acceleration bound,
         or None if some can. Exact: ``v_1`` and ``a_1`` are affine in ``u_0`` alone, so the
@@ -589,8 +609,18 @@ class MpcSolver:
             (np.abs(np.diag(self.B[rows])) * prm.max_jerk).tolist()
             for rows in (VELOCITY, ACCELERATION)
         )
+        # SLSQP starts from an identity Hessian, so it solves for z = U / scale with scale =
+        # 1 / sqrt(diag H), H the (constant) Hessian of the tracking and jerk terms: in z
+        # their curvature is about 1 on every variable, and SLSQP's first steps are about
+        # the right length (fewer iterations and line-search backtracks, measured in
+        # benchmarks/bench_mpc.py). Only the conditioning changes, not the problem.
+        curvature = np.diag(
+            2.0 * prm.tracking_weight * self._g_p.T @ self._g_p
+            + 2.0 * prm.jerk_weight * np.eye(n_u)
+        )
+        self._scale = np.where(curvature > 0, 1.0 / np.sqrt(np.maximum(curvature, 1e-300)), 1.0)
         self._bounds = scipy.optimize.Bounds(
-            np.full(n_u, -prm.max_jerk), np.full(n_u, prm.max_jerk)
+            -prm.max_jerk / self._scale, prm.max_jerk / self._scale
         )
 
     def prediction_matrices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -742,20 +772,21 @@ class MpcSolver:
             "bounds": self._bounds,
             "options": {"maxiter": prm.max_iterations, "ftol": prm.tolerance},
         }
-        fun: Callable[[np.ndarray], Any] = problem.cost
+        fun: Callable[[np.ndarray], Any] = problem.scaled_cost
         if analytic_gradients:
             # jac=True: the cost and its gradient come from one call, cached by scipy for
             # the gradient request at the same point (SLSQP asks for both at each iterate).
-            fun = problem.cost_and_gradient
+            fun = problem.scaled_cost_and_gradient
             kwargs["jac"] = True
             kwargs["constraints"] = {
                 "type": "ineq",
-                "fun": problem.constraints,
-                "jac": problem.constraint_jacobian,
+                "fun": problem.scaled_constraints,
+                "jac": problem.scaled_constraint_jacobian,
             }
         else:
-            kwargs["constraints"] = {"type": "ineq", "fun": problem.constraints}
+            kwargs["constraints"] = {"type": "ineq", "fun": problem.scaled_constraints}
         x_init = (guess if guess is not None else np.zeros((horizon, INPUT_DIM))).ravel()
+        x_init = x_init / self._scale
 
         try:
             result = self._minimizer(fun, x_init, **kwargs)
@@ -765,17 +796,18 @@ class MpcSolver:
         message = str(getattr(result, "message", ""))
         converged = bool(getattr(result, "success", False))
         try:
-            inputs = np.asarray(getattr(result, "x", np.nan), dtype=np.float64)
+            solved = np.asarray(getattr(result, "x", np.nan), dtype=np.float64)
         except (TypeError, ValueError):
-            inputs = np.full(1, np.nan)
-        if inputs.size != horizon * INPUT_DIM or not np.all(np.isfinite(inputs)):
+            solved = np.full(1, np.nan)
+        if solved.size != horizon * INPUT_DIM or not np.all(np.isfinite(solved)):
             return f"non-finite or malformed result ({message})", iterations
+        unclipped = solved.ravel() * self._scale
         # SLSQP may overshoot the bounds by rounding; the controller must not.
-        inputs = np.clip(inputs.reshape(horizon, INPUT_DIM), -prm.max_jerk, prm.max_jerk)
+        inputs = np.clip(unclipped.reshape(horizon, INPUT_DIM), -prm.max_jerk, prm.max_jerk)
         states = problem.predict(inputs)
         reported = getattr(result, "fun", None)
         # On success SLSQP's last value is the cost at its x; recompute if the clip moved x.
-        if converged and isinstance(reported, float) and np.array_equal(inputs.ravel(), result.x):
+        if converged and isinstance(reported, float) and np.array_equal(inputs.ravel(), unclipped):
             cost = reported
         else:
             cost = problem.cost(inputs.ravel())

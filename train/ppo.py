@@ -195,7 +195,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--timesteps", type=int, help="total env steps (overrides the preset)")
     parser.add_argument("--seed", type=int, help="training seed (envs get seed + i)")
     parser.add_argument("--num-envs", type=int, help="number of vectorised envs")
-    parser.add_argument("--vec-env", choices=VEC_ENV_KINDS, help="dummy (in-process) or subproc")
+    parser.add_argument(
+        "--vec-env", choices=VEC_ENV_KINDS, help="batched (default), dummy or subproc"
+    )
     parser.add_argument("--eval-freq", type=int, help="env steps between held-out evaluations")
     parser.add_argument("--eval-episodes", type=int, help="held-out episodes per evaluation")
     parser.add_argument("--torch-threads", type=int, help="torch intra-op threads (default 1)")
