@@ -21,7 +21,7 @@ a ``Monitor`` around each env (whose ``step`` would never run).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -43,6 +43,18 @@ _SHARED_FIELDS: tuple[str, ...] = (
 
 def _shared_settings(config: EnvConfig) -> tuple[Any, ...]:
     return tuple(getattr(config, name) for name in _SHARED_FIELDS)
+
+
+class _Physics(NamedTuple):
+    """One batched step's simulation outputs, row b for env b (SI units, world frame)."""
+
+    states: np.ndarray  # (B, 9) after the step
+    acceleration: np.ndarray  # (B, 3) [m/s^2]
+    rotor_acceleration: np.ndarray  # (B, 3) [m/s^2]
+    end_clearance: np.ndarray  # (B,) trunk clearance at the end of the step [m]
+    swept: np.ndarray  # (B,) least trunk clearance along the step [m]
+    ranges: np.ndarray  # (B, N) noiseless lidar ranges [m]
+    quaternion: np.ndarray  # (B, 4) (w, x, y, z) world from body
 
 
 class BatchedVecEnv(DummyVecEnv):
@@ -123,74 +135,15 @@ class BatchedVecEnv(DummyVecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         config = self._config
         vehicle = config.vehicle
-        n = self.num_envs
-        actions = np.asarray(self.actions, dtype=np.float64).reshape(n, -1)
-        if actions.shape[1] != 4:
-            raise ValueError(
-                f"actions have shape {np.shape(self.actions)}: expected ({n}, 4), one "
-                "[thrust, roll, pitch, yaw_rate] row in [-1, 1] per env."
-            )
-        finite = np.isfinite(actions).all(axis=1)
-        if not finite.all():
-            raise ValueError(
-                f"actions of envs {np.flatnonzero(~finite).tolist()} contain NaN or inf; "
-                "no env was stepped."
-            )
-        clipped = np.clip(actions, -1.0, 1.0)
+        clipped = self._validated_actions()
         commands = actions_to_commands(clipped, vehicle)
         thrust = commands[:, 0].copy()
         commands[:, 0] /= vehicle.mass
+        physics = self._advance(commands)
 
-        states = self._states.copy()
-        rays = self._directions.shape[0]
-        acceleration = np.empty((n, 3))
-        rotor_acceleration = np.empty((n, 3))
-        end_clearance = np.empty(n)
-        swept = np.empty(n)
-        ranges = np.empty((n, rays))
-        quaternion = np.empty((n, 4))
-        points, hits = self.buf_obs["points"], self.buf_obs["hits"]
-        position32, velocity32 = self.buf_obs["position"], self.buf_obs["velocity"]
-        simulation.advance_batch(
-            states,
-            commands,
-            vehicle.gravity,
-            np.asarray(vehicle.drag, dtype=np.float64),
-            vehicle.attitude_time_constant,
-            config.control_period / config.substeps,
-            config.substeps,
-            self._trees,
-            self._tree_counts,
-            COLLISION_SAMPLE_SPACING,
-            self._directions,
-            config.lidar.max_range,
-            self._obs_low,
-            self._obs_high,
-            VELOCITY_BOUND,
-            acceleration,
-            rotor_acceleration,
-            end_clearance,
-            swept,
-            points,
-            hits,
-            ranges,
-            position32,
-            velocity32,
-            quaternion,
-        )
-        self.buf_obs["attitude"][:] = quaternion
-        # The infos hold views of `states`; resets write into the copy kept for next step.
-        self._states = states.copy()
-        self._steps += 1
-        if self._noisy:
-            for index, base in enumerate(self._bases):
-                points[index], hits[index] = sensors.apply_noise(
-                    ranges[index], hits[index], config.lidar, self._directions, base.np_random
-                )
-
-        position = states[:, dynamics.POSITION_SLICE]
+        position = physics.states[:, dynamics.POSITION_SLICE]
         radius = vehicle.radius
-        collision = (swept < radius) | (position[:, 2] < radius)
+        collision = (physics.swept < radius) | (position[:, 2] < radius)
         out_of_bounds = ((position < self._volume_low) | (position > self._volume_high)).any(1)
         offset = self._goals - position
         goal_distance = np.sqrt(
@@ -206,45 +159,128 @@ class BatchedVecEnv(DummyVecEnv):
             reached_goal=success,
             failed=collision | out_of_bounds,
             actions=clipped,
-            surface_clearance=end_clearance - radius,
+            surface_clearance=physics.end_clearance - radius,
         )
         self._goal_distance = goal_distance
-        reward = np.zeros(n)
-        for values in terms.values():
+        reward = np.zeros(self.num_envs)
+        for values in terms.values():  # summed in the single env's order
             reward = reward + values
         self.buf_rews[:] = reward
         self.buf_dones[:] = terminated | truncated
-        times = self._steps * config.control_period
-        term_items = [(f"reward_{name}", values.tolist()) for name, values in terms.items()]
-        lists = {
-            "time": times.tolist(),
+        scalars = {
+            "time": (self._steps * config.control_period).tolist(),
             "thrust": thrust.tolist(),
-            "clearance": end_clearance.tolist(),
+            "clearance": physics.end_clearance.tolist(),
             "goal_distance": goal_distance.tolist(),
             "collision": collision.tolist(),
             "out_of_bounds": out_of_bounds.tolist(),
             "is_success": success.tolist(),
         }
-        for index in range(n):
+        scalars.update((f"reward_{name}", values.tolist()) for name, values in terms.items())
+        self._write_infos(physics, scalars, truncated)
+        self._reset_finished()
+        return (
+            self._obs_from_buf(),
+            np.copy(self.buf_rews),
+            np.copy(self.buf_dones),
+            list(self.buf_infos),
+        )
+
+    def _validated_actions(self) -> np.ndarray:
+        """The pending actions as (B, 4) float64 clipped to [-1, 1]; raises before any env
+        moves if their shape is wrong or an entry is NaN or inf."""
+        n = self.num_envs
+        actions = np.asarray(self.actions, dtype=np.float64).reshape(n, -1)
+        if actions.shape[1] != 4:
+            raise ValueError(
+                f"actions have shape {np.shape(self.actions)}: expected ({n}, 4), one "
+                "[thrust, roll, pitch, yaw_rate] row in [-1, 1] per env."
+            )
+        finite = np.isfinite(actions).all(axis=1)
+        if not finite.all():
+            raise ValueError(
+                f"actions of envs {np.flatnonzero(~finite).tolist()} contain NaN or inf; "
+                "no env was stepped."
+            )
+        return np.clip(actions, -1.0, 1.0)
+
+    def _advance(self, commands: np.ndarray) -> _Physics:
+        """One control period of every env: the new states, the geometry along the step
+        and the observation, written into ``buf_obs`` (noise included)."""
+        config = self._config
+        vehicle = config.vehicle
+        n = self.num_envs
+        physics = _Physics(
+            states=self._states.copy(),
+            acceleration=np.empty((n, 3)),
+            rotor_acceleration=np.empty((n, 3)),
+            end_clearance=np.empty(n),
+            swept=np.empty(n),
+            ranges=np.empty((n, self._directions.shape[0])),
+            quaternion=np.empty((n, 4)),
+        )
+        points, hits = self.buf_obs["points"], self.buf_obs["hits"]
+        simulation.advance_batch(
+            physics.states,
+            commands,
+            vehicle.gravity,
+            np.asarray(vehicle.drag, dtype=np.float64),
+            vehicle.attitude_time_constant,
+            config.control_period / config.substeps,
+            config.substeps,
+            self._trees,
+            self._tree_counts,
+            COLLISION_SAMPLE_SPACING,
+            self._directions,
+            config.lidar.max_range,
+            self._obs_low,
+            self._obs_high,
+            VELOCITY_BOUND,
+            physics.acceleration,
+            physics.rotor_acceleration,
+            physics.end_clearance,
+            physics.swept,
+            points,
+            hits,
+            physics.ranges,
+            self.buf_obs["position"],
+            self.buf_obs["velocity"],
+            physics.quaternion,
+        )
+        self.buf_obs["attitude"][:] = physics.quaternion
+        # The infos hold views of physics.states; resets write into the copy kept here.
+        self._states = physics.states.copy()
+        self._steps += 1
+        if self._noisy:
+            for index, base in enumerate(self._bases):
+                points[index], hits[index] = sensors.apply_noise(
+                    physics.ranges[index], hits[index], config.lidar, self._directions,
+                    base.np_random,
+                )  # fmt: skip
+        return physics
+
+    def _write_infos(
+        self, physics: _Physics, scalars: dict[str, list[Any]], truncated: np.ndarray
+    ) -> None:
+        """The per-env info dicts, with the single env's keys (plus SB3's truncation flag)."""
+        states = physics.states
+        for index in range(self.num_envs):
             info: dict[str, Any] = {
-                "time": lists["time"][index],
                 "position": states[index, dynamics.POSITION_SLICE],
                 "velocity": states[index, dynamics.VELOCITY_SLICE],
-                "acceleration": acceleration[index],
-                "rotor_acceleration": rotor_acceleration[index],
+                "acceleration": physics.acceleration[index],
+                "rotor_acceleration": physics.rotor_acceleration[index],
                 "euler": states[index, dynamics.EULER_SLICE],
-                "attitude": quaternion[index],
-                "thrust": lists["thrust"][index],
-                "clearance": lists["clearance"][index],
-                "goal_distance": lists["goal_distance"][index],
-                "collision": lists["collision"][index],
-                "out_of_bounds": lists["out_of_bounds"][index],
-                "is_success": lists["is_success"][index],
+                "attitude": physics.quaternion[index],
             }
-            for key, values in term_items:
+            for key, values in scalars.items():
                 info[key] = values[index]
             info["TimeLimit.truncated"] = bool(truncated[index])
             self.buf_infos[index] = info
+
+    def _reset_finished(self) -> None:
+        """Keep each finished env's last observation in its info, then reset it (as SB3's
+        ``DummyVecEnv`` does)."""
         for index in np.flatnonzero(self.buf_dones):
             self.buf_infos[index]["terminal_observation"] = {
                 key: value[index].copy() for key, value in self.buf_obs.items()
@@ -252,9 +288,3 @@ class BatchedVecEnv(DummyVecEnv):
             obs, self.reset_infos[index] = self.envs[index].reset()
             self._save_obs(index, obs)
             self._load(index)
-        return (
-            self._obs_from_buf(),
-            np.copy(self.buf_rews),
-            np.copy(self.buf_dones),
-            list(self.buf_infos),
-        )
