@@ -49,6 +49,7 @@ GOAL_DISTANCE_SCALE = 10.0  # m; distances beyond this all read as "far"
 VELOCITY_SCALE = 3.0  # m/s; about twice the cruise speed of the classical planners
 VELOCITY_CLIP = 3.0  # in VELOCITY_SCALE units
 VOLUME_CLIP = 1.5  # in half-extents of the flight volume
+GROUND_MARGIN = 0.15  # m; returns from below this world height are the ground
 
 
 @njit(cache=True)
@@ -191,7 +192,7 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
         lidar_features: int = 64,
         state_features: int = 64,
         elevation_fov: float = math.radians(15.0),
-        ground_margin: float = 0.15,
+        ground_margin: float = GROUND_MARGIN,
     ) -> None:
         super().__init__(observation_space, features_dim=lidar_features + state_features)
         self.encoder = ObservationEncoder(observation_space, channels, ground_margin)

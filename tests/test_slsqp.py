@@ -58,24 +58,9 @@ def test_lean_driver_reproduces_scipy_minimize_bit_for_bit(seed):
         np.full(guess.size, -params.max_jerk), np.full(guess.size, params.max_jerk)
     )
     options = {"maxiter": params.max_iterations, "ftol": params.tolerance}
-    expected = scipy.optimize.minimize(
-        problem.cost_and_gradient,
-        guess,
-        method="SLSQP",
-        jac=True,
-        bounds=bounds,
-        constraints=constraints,
-        options=options,
-    )
-    got = slsqp.minimize(
-        problem.cost_and_gradient,
-        guess,
-        method="SLSQP",
-        jac=True,
-        bounds=bounds,
-        constraints=constraints,
-        options=options,
-    )
+    kwargs = {"method": "SLSQP", "jac": True, "bounds": bounds, "constraints": constraints}
+    expected = scipy.optimize.minimize(problem.cost_and_gradient, guess, options=options, **kwargs)
+    got = slsqp.minimize(problem.cost_and_gradient, guess, options=options, **kwargs)
     assert np.array_equal(got.x, expected.x)
     assert got.nit == expected.nit and got.status == expected.status
     assert got.fun == expected.fun and got.success == expected.success

@@ -10,7 +10,8 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from train.envs import DensityCurriculum
-from uav_nav_gym.config import EnvConfig, LidarConfig, with_forest
+from uav_nav_gym import rewards
+from uav_nav_gym.config import EnvConfig, LidarConfig, RewardConfig, with_forest
 from uav_nav_gym.config import preset as env_preset
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.vec_env import BatchedVecEnv
@@ -118,3 +119,24 @@ def test_rendering_is_refused_with_an_explanation():
     batched.reset()
     with pytest.raises(NotImplementedError, match="does not render"):
         batched.get_images()
+
+
+def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
+    weights = RewardConfig(proximity=0.3, control_effort=0.05)
+    rng = np.random.default_rng(5)
+    n = 200
+    previous, now = rng.uniform(0, 30, n), rng.uniform(0, 30, n)
+    reached, failed = rng.random(n) < 0.2, rng.random(n) < 0.2
+    actions, clearance = rng.uniform(-1, 1, (n, 4)), rng.uniform(-0.5, 2.0, n)
+    batch = rewards.reward_terms_batch(weights, previous, now, reached, failed, actions, clearance)
+    for b in range(n):
+        single = rewards.reward_terms(
+            weights,
+            previous[b],
+            now[b],
+            bool(reached[b]),
+            bool(failed[b]),
+            actions[b],
+            clearance[b],
+        )
+        assert {name: batch[name][b] for name in single} == single

@@ -38,7 +38,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.utils import set_random_seed
 
-from planners.ppo_features import LidarActorCriticPolicy, LidarGoalExtractor
+from planners.ppo_features import GROUND_MARGIN, LidarActorCriticPolicy, LidarGoalExtractor
 from train.buffers import EncodedRolloutBuffer
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
@@ -48,8 +48,6 @@ from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.config import preset as env_preset
 
 LOGGER = logging.getLogger(__name__)
-# Lidar returns below this world height [m] are the ground (see LidarGoalExtractor).
-GROUND_MARGIN = 0.15
 
 
 def linear_schedule(initial: float, final_fraction: float) -> Callable[[float], float]:
@@ -82,7 +80,8 @@ def build_model(
     hp: PpoHyperparameters, env: Any, config: EnvConfig, tensorboard: str | None
 ) -> PPO:
     """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU)."""
-    extractor = policy_kwargs(hp, config)["features_extractor_kwargs"]
+    architecture = policy_kwargs(hp, config)
+    extractor = architecture["features_extractor_kwargs"]
     return PPO(
         LidarActorCriticPolicy,
         env,
@@ -101,7 +100,7 @@ def build_model(
         ent_coef=hp.ent_coef,
         vf_coef=hp.vf_coef,
         max_grad_norm=hp.max_grad_norm,
-        policy_kwargs=policy_kwargs(hp, config),
+        policy_kwargs=architecture,
         tensorboard_log=tensorboard,
         seed=hp.seed,
         device="cpu",

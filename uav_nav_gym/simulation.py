@@ -100,11 +100,49 @@ def observe(
         clipped to [position_low, position_high] [m], velocity (3,) float32 clipped to
         +-velocity_bound [m/s], quaternion (4,) float64 (w, x, y, z) world from body).
     """
-    roll, pitch, yaw = state[6], state[7], state[8]
     n_rays = body_directions.shape[0]
-    ranges = np.empty(n_rays)
     points = np.empty((n_rays, 3), dtype=np.float32)
     hits = np.empty(n_rays, dtype=np.float32)
+    ranges = np.empty(n_rays)
+    position = np.empty(3, dtype=np.float32)
+    velocity = np.empty(3, dtype=np.float32)
+    quaternion = np.empty(4)
+    _observe_into(
+        state,
+        trees,
+        body_directions,
+        max_range,
+        position_low,
+        position_high,
+        velocity_bound,
+        points,
+        hits,
+        ranges,
+        position,
+        velocity,
+        quaternion,
+    )
+    return points, hits, ranges, position, velocity, quaternion
+
+
+@njit(cache=True)
+def _observe_into(
+    state: np.ndarray,
+    trees: np.ndarray,
+    body_directions: np.ndarray,
+    max_range: float,
+    position_low: np.ndarray,
+    position_high: np.ndarray,
+    velocity_bound: float,
+    points: np.ndarray,
+    hits: np.ndarray,
+    ranges: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    quaternion: np.ndarray,
+) -> None:
+    """:func:`observe`, written into caller-owned arrays (an env's own or a batch's rows)."""
+    roll, pitch, yaw = state[6], state[7], state[8]
     _scan_kernel(
         state[0:3],
         rotation_matrix(roll, pitch, yaw),
@@ -115,12 +153,12 @@ def observe(
         points,
         hits,
     )
-    position = np.empty(3, dtype=np.float32)
-    velocity = np.empty(3, dtype=np.float32)
     for i in range(3):
         position[i] = min(max(state[i], position_low[i]), position_high[i])
         velocity[i] = min(max(state[3 + i], -velocity_bound), velocity_bound)
-    return points, hits, ranges, position, velocity, quaternion_from_euler(roll, pitch, yaw)
+    q = quaternion_from_euler(roll, pitch, yaw)
+    for i in range(4):
+        quaternion[i] = q[i]
 
 
 @njit(cache=True)
@@ -153,7 +191,7 @@ def advance_batch(
 ) -> None:
     """:func:`advance` then :func:`observe` for ``B`` independent vehicles, in one call.
 
-    The same arithmetic as the single-vehicle functions, so a batch row equals what one
+    Each row runs the single-vehicle functions themselves, so a batch row equals what one
     env computes, bit for bit (``tests/test_vec_env.py``). One call for the whole batch
     removes the per-env Python work of ``env.step``, which was two thirds of a training
     step. Serial on purpose: numba's threads gave about 5% with a passive OpenMP wait
@@ -171,7 +209,7 @@ def advance_batch(
     """
     for b in range(states.shape[0]):
         forest = trees[b, : tree_counts[b]]
-        state = _integrate(
+        state, acc, rotor, end_clearance[b], swept[b] = advance(
             states[b],
             commands[b, 0],
             commands[b, 1],
@@ -182,26 +220,26 @@ def advance_batch(
             tau_att,
             dt,
             substeps,
-            acceleration[b],
-            rotor_acceleration[b],
+            forest,
+            spacing,
         )
-        end_clearance[b] = _clearance_kernel(forest, state[0:3])
-        swept[b] = swept_clearance(forest, states[b, 0:3], state[0:3], spacing)
-        states[b] = state
-        roll, pitch, yaw = state[6], state[7], state[8]
-        _scan_kernel(
-            state[0:3],
-            rotation_matrix(roll, pitch, yaw),
+        for i in range(3):
+            acceleration[b, i] = acc[i]
+            rotor_acceleration[b, i] = rotor[i]
+        for i in range(state.shape[0]):
+            states[b, i] = state[i]
+        _observe_into(
+            state,
             forest,
             body_directions,
             max_range,
-            ranges[b],
+            position_low,
+            position_high,
+            velocity_bound,
             points[b],
             hits[b],
+            ranges[b],
+            position[b],
+            velocity[b],
+            quaternion[b],
         )
-        for i in range(3):
-            position[b, i] = min(max(state[i], position_low[i]), position_high[i])
-            velocity[b, i] = min(max(state[3 + i], -velocity_bound), velocity_bound)
-        q = quaternion_from_euler(roll, pitch, yaw)
-        for i in range(4):
-            quaternion[b, i] = q[i]
