@@ -173,7 +173,15 @@ OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
     "LidarConfig.dropout": _at_most(0.0, exclude=True) | _at_least(1.0),
     **{
         f"RewardConfig.{name}": _at_most(0.0, exclude=True)
-        for name in ("progress", "success", "collision", "control_effort", "proximity", "time")
+        for name in (
+            "progress",
+            "success",
+            "collision",
+            "control_effort",
+            "proximity",
+            "time",
+            "speed",
+        )
     },
     "RewardConfig.proximity_distance": _at_most(0.0),
     "EnvConfig.control_period": _at_most(0.0) | _at_least(1.0, exclude=True),

@@ -229,10 +229,49 @@ def test_reward_is_the_sum_of_its_terms_and_info_keys_are_stable():
         )
         assert info.keys() == reset_info.keys()
         terms = [v for k, v in info.items() if k.startswith("reward_")]
-        assert len(terms) == 6
+        assert len(terms) == 7
         assert reward == sum(terms)
         if terminated or truncated:
             break
+
+
+@pytest.mark.parametrize("target_speed", [0.5, 1.0, 3.0])
+def test_speed_term_is_the_relative_speed_error_of_the_flown_velocity(target_speed):
+    """Closed form: at rest the error is 100%; in free fall after k steps |v| = g k tau
+    (drag off), so the term is -w * min(1, |g k tau - v_c| / v_c) on every step."""
+    from uav_nav_gym.config import RewardConfig, VehicleConfig
+
+    vehicle = VehicleConfig(drag=(0.0, 0.0, 0.0))
+    config = EnvConfig(vehicle=vehicle, reward=RewardConfig(speed=0.7), target_speed=target_speed)
+    env = UAVForestEnv(config=config)
+    _, reset_info = env.reset(
+        seed=1, options={"trees": np.zeros((0, 4)), "start": [0, 0, 4.5], "goal": [30, 0, 4.5]}
+    )
+    assert reset_info["reward_speed"] == 0.0
+    falling = np.array([-1.0, 0.0, 0.0, 0.0], dtype=np.float32)  # thrust at its floor
+    for k in range(1, 6):
+        *_, info = env.step(falling)
+        speed = 9.81 * k * config.control_period
+        assert float(np.linalg.norm(info["velocity"])) == pytest.approx(speed, rel=1e-6)
+        expected = -0.7 * min(1.0, abs(speed - target_speed) / target_speed)
+        assert info["reward_speed"] == pytest.approx(expected, rel=1e-5)
+
+
+def test_speed_weight_zero_gives_back_the_reward_without_the_term():
+    from uav_nav_gym.config import RewardConfig
+
+    rewards = []
+    for weight in (0.0, 0.2):
+        env = UAVForestEnv(config=EnvConfig(reward=RewardConfig(speed=weight)))
+        env.reset(seed=3)
+        step_rewards = []
+        for _ in range(20):
+            _, reward, *_, info = env.step(np.array([0.2, 0, 0.05, 0], dtype=np.float32))
+            step_rewards.append((reward, info["reward_speed"]))
+        rewards.append(step_rewards)
+    for (plain, zero_term), (weighted, term) in zip(*rewards, strict=True):
+        assert zero_term == 0.0 and term < 0.0
+        assert weighted == pytest.approx(plain + term, abs=1e-12)
 
 
 def test_soak_random_steps_stay_finite_and_inside_the_space():

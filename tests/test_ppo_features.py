@@ -62,6 +62,8 @@ def reference_encoding(obs: dict[str, np.ndarray]) -> np.ndarray:
             [np.cos(yaw), np.sin(yaw)],
         ]
     )
+    if "target_speed" in obs:
+        state = np.concatenate([state, obs["target_speed"] / VELOCITY_SCALE])
     return np.concatenate([profile, state])
 
 
@@ -87,6 +89,27 @@ def test_encoding_of_flown_observations_matches_the_reference():
     assert encoded.shape == (300, ENCODER.size) and encoded.dtype == np.float32
     for row, obs in zip(encoded, observations, strict=True):
         np.testing.assert_allclose(row, reference_encoding(obs), atol=2e-6)
+
+
+def test_target_speed_is_an_input_exactly_when_the_space_has_it():
+    # The current env observes target_speed: the encoding ends with it, scaled.
+    assert ENCODER.speed_input and ENCODER.size == ENCODER.azimuth_bins + 16
+    env = UAVForestEnv(config=ENV.config.__class__(target_speed=(0.5, 4.0)))
+    speeds, encodings = [], []
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        speeds.append(float(obs["target_speed"][0]))
+        encodings.append(ENCODER.encode(_stack([obs]))[0, -1])
+    assert len(set(speeds)) == 6
+    np.testing.assert_allclose(encodings, np.array(speeds) / VELOCITY_SCALE, rtol=1e-6)
+    # A model trained before the key existed: its space lacks it, its encoding is unchanged.
+    legacy_space = type(SPACE)({k: v for k, v in SPACE.spaces.items() if k != "target_speed"})
+    legacy = ObservationEncoder(legacy_space, CHANNELS, GROUND_MARGIN)
+    assert not legacy.speed_input and legacy.size == ENCODER.size - 1
+    observations = _flown_observations(40, seed=2)
+    np.testing.assert_array_equal(
+        legacy.encode(_stack(observations)), ENCODER.encode(_stack(observations))[:, :-1]
+    )
 
 
 def test_encoding_of_tilted_random_scenes_matches_the_reference():

@@ -151,13 +151,16 @@ def test_rendering_is_refused_with_an_explanation():
 
 
 def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
-    weights = RewardConfig(proximity=0.3, control_effort=0.05)
+    weights = RewardConfig(proximity=0.3, control_effort=0.05, speed=0.4)
     rng = np.random.default_rng(5)
     n = 200
     previous, now = rng.uniform(0, 30, n), rng.uniform(0, 30, n)
     reached, failed = rng.random(n) < 0.2, rng.random(n) < 0.2
     actions, clearance = rng.uniform(-1, 1, (n, 4)), rng.uniform(-0.5, 2.0, n)
-    batch = rewards.reward_terms_batch(weights, previous, now, reached, failed, actions, clearance)
+    speed, target = rng.uniform(0, 6, n), rng.uniform(0.1, 5, n)
+    batch = rewards.reward_terms_batch(
+        weights, previous, now, reached, failed, actions, clearance, speed, target
+    )
     for b in range(n):
         single = rewards.reward_terms(
             weights,
@@ -167,6 +170,8 @@ def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
             bool(failed[b]),
             actions[b],
             clearance[b],
+            speed[b],
+            target[b],
         )
         assert {name: batch[name][b] for name in single} == single
 

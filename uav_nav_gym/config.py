@@ -300,6 +300,11 @@ class RewardConfig:
             ``proximity_distance``.
         proximity_distance: clearance below which the proximity penalty acts [m].
         time: penalty per step (encourages finishing).
+        speed: penalty per step at a speed error of 100% of the commanded speed (or more),
+            proportional below (see :mod:`uav_nav_gym.rewards`). The default 0.2 per step
+            outweighs what flying faster gains through discounting at any commanded speed
+            in (0, 5] m/s (progress pays ``progress * v * control_period`` per step), so a
+            trained agent holds the commanded speed (train/README and the PPO's card).
     """
 
     progress: float = 1.0
@@ -309,9 +314,12 @@ class RewardConfig:
     proximity: float = 0.1
     proximity_distance: float = 0.5
     time: float = 0.0
+    speed: float = 0.2
 
     def __post_init__(self) -> None:
-        for name in ("progress", "success", "collision", "control_effort", "proximity", "time"):
+        for name in (
+            "progress", "success", "collision", "control_effort", "proximity", "time", "speed",
+        ):  # fmt: skip
             value = getattr(self, name)
             _require(_is_number(value) and value >= 0, name, value, "a finite weight >= 0")
         _require(

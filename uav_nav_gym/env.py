@@ -31,7 +31,9 @@ World frame: x along the course (start -> goal roughly +x), y left, z up, ground
 
 ## Rewards
 The sum of the named terms of :mod:`uav_nav_gym.rewards` (progress, success, collision,
-control effort, proximity, time), each reported in ``info`` as ``reward_<name>``.
+control effort, proximity, time, speed), each reported in ``info`` as ``reward_<name>``.
+``speed`` penalises the flown speed's error against ``target_speed`` (weight
+``RewardConfig.speed``, 0.2 per step at a 100% error).
 
 ## Starting State
 Level, at rest, at the forest's start, facing the goal (body x points at the goal's
@@ -97,6 +99,9 @@ forest; any other key raises ``ValueError``.
 - v0 (issue 14): robustness options ``wind``, ``sensor_faults``, ``action_delay``,
   ``mismatch`` (see above), all off by default; ``info["wind"]`` added. With every option
   off, observations, rewards and dynamics are bit-identical to before.
+- v0 (issue 13): reward term ``speed`` added, ``-0.2 * min(1, ||v| - v_c| / v_c)`` per step
+  by default (``RewardConfig.speed``; 0 restores the previous reward exactly), reported as
+  ``info["reward_speed"]``. Observations and dynamics are unchanged.
 """
 
 from __future__ import annotations
@@ -299,6 +304,10 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         success = bool(goal_distance <= self.config.goal_radius and not collision)
         terminated = bool(collision or out_of_bounds or success)
         truncated = bool(not terminated and self._steps >= self.config.max_steps)
+        velocity = state[dynamics.VELOCITY_SLICE]
+        speed = math.sqrt(
+            velocity[0] * velocity[0] + velocity[1] * velocity[1] + velocity[2] * velocity[2]
+        )
         terms = rewards.reward_terms(
             self.config.reward,
             self._goal_distance,
@@ -307,6 +316,8 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             failed=collision or out_of_bounds,
             action=clipped,
             surface_clearance=clearance - radius,
+            speed=speed,
+            target_speed=float(self._target_speed32[0]),
         )
         self._goal_distance = goal_distance
         if self.render_mode is not None:

@@ -9,7 +9,10 @@ Each term is a float per step:
 - ``control_effort``: ``-w_effort * |action|^2`` (normalised action);
 - ``proximity``: ``-w_proximity * max(0, 1 - clearance / proximity_distance)``, where
   clearance is the distance from the vehicle's surface to the nearest trunk [m];
-- ``time``: ``-w_time`` every step.
+- ``time``: ``-w_time`` every step;
+- ``speed``: ``-w_speed * min(1, | |v| - v_c | / v_c)``, the flown speed ``|v|`` at the end
+  of the step [m/s] against the commanded speed ``v_c`` (``obs["target_speed"]``) as a
+  fraction of it, capped at 1 so a stop near trunks costs no more than a 100% error.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ REWARD_TERMS: tuple[str, ...] = (
     "control_effort",
     "proximity",
     "time",
+    "speed",
 )
 
 
@@ -36,6 +40,8 @@ def reward_terms(
     failed: bool,
     action: np.ndarray,
     surface_clearance: float,
+    speed: float,
+    target_speed: float,
 ) -> dict[str, float]:
     """The named terms of one step (see the module docstring); ``sum(values)`` is the reward.
 
@@ -45,7 +51,10 @@ def reward_terms(
         failed: collision or left the flight volume this step.
         action: (4,) normalised, clipped action.
         surface_clearance: distance from the vehicle surface to the nearest trunk [m].
+        speed: flown speed ``|v|`` at the end of the step [m/s].
+        target_speed: the episode's commanded speed [m/s], > 0.
     """
+    speed_error = min(1.0, abs(speed - target_speed) / target_speed)
     closeness = max(0.0, 1.0 - max(surface_clearance, 0.0) / weights.proximity_distance)
     return {
         "progress": weights.progress * (previous_goal_distance - goal_distance),
@@ -54,6 +63,7 @@ def reward_terms(
         "control_effort": -weights.control_effort * float(np.dot(action, action)),
         "proximity": -weights.proximity * closeness,
         "time": -weights.time,
+        "speed": -weights.speed * speed_error,
     }
 
 
@@ -70,11 +80,14 @@ def reward_terms_batch(
     failed: np.ndarray,
     actions: np.ndarray,
     surface_clearance: np.ndarray,
+    speed: np.ndarray,
+    target_speed: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """:func:`reward_terms` for ``B`` envs at once: each term is a (B,) array.
 
     Args: as :func:`reward_terms`, each with a leading batch axis (``actions`` (B, 4)).
     """
+    speed_error = np.minimum(1.0, np.abs(speed - target_speed) / target_speed)
     closeness = np.maximum(
         0.0, 1.0 - np.maximum(surface_clearance, 0.0) / weights.proximity_distance
     )
@@ -87,4 +100,5 @@ def reward_terms_batch(
         "control_effort": -weights.control_effort * effort,
         "proximity": -weights.proximity * closeness,
         "time": np.full(batch, -weights.time),
+        "speed": -weights.speed * speed_error,
     }

@@ -175,6 +175,12 @@ class BatchedVecEnv(DummyVecEnv):
         success = (goal_distance <= config.goal_radius) & ~collision
         terminated = collision | out_of_bounds | success
         truncated = ~terminated & (self._steps >= config.max_steps)
+        velocity = physics.states[:, dynamics.VELOCITY_SLICE]
+        speed = np.sqrt(
+            velocity[:, 0] * velocity[:, 0]
+            + velocity[:, 1] * velocity[:, 1]
+            + velocity[:, 2] * velocity[:, 2]
+        )
         terms = rewards.reward_terms_batch(
             config.reward,
             self._goal_distance,
@@ -183,6 +189,9 @@ class BatchedVecEnv(DummyVecEnv):
             failed=collision | out_of_bounds,
             actions=clipped,
             surface_clearance=physics.end_clearance - radius,
+            speed=speed,
+            # float32 -> float64 exactly as the single env's float(target_speed32[0]).
+            target_speed=self.buf_obs["target_speed"][:, 0].astype(np.float64),
         )
         self._goal_distance = goal_distance
         reward = np.zeros(self.num_envs)

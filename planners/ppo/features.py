@@ -19,7 +19,10 @@ per sample:
   world-from-body): the goal direction and clipped distance and the velocity, rotated into
   the *yaw frame* (world rotated by the vehicle's yaw, so "ahead" matches lidar azimuth 0),
   plus ``up_B`` (roll and pitch), the position within the flight volume (the geofence) and
-  the heading's cosine and sine: 15 numbers.
+  the heading's cosine and sine: 15 numbers; plus, when the observation space has the
+  ``target_speed`` key, the commanded speed in ``VELOCITY_SCALE`` units (16 numbers), so
+  the policy is conditioned on the speed it must fly. A model trained before that key
+  existed has no such input, and its encoding is unchanged.
 
 One compiled pass over the 1,440 rays costs about 2 us per sample, against 14-30 us for
 the same arithmetic as torch tensor operations on one CPU thread (which had been most of
@@ -60,6 +63,8 @@ def _encode_kernel(
     velocity: np.ndarray,
     attitude: np.ndarray,
     goal: np.ndarray,
+    target_speed: np.ndarray,
+    speed_input: bool,
     channels: int,
     max_range: float,
     ground_margin: float,
@@ -115,6 +120,8 @@ def _encode_kernel(
             scaled = (position[b, j] - volume_centre[j]) / volume_half[j]
             row[10 + j] = min(max(scaled, -VOLUME_CLIP), VOLUME_CLIP)
         row[13], row[14] = cos, sin
+        if speed_input:
+            row[15] = target_speed[b, 0] / VELOCITY_SCALE
 
 
 class ObservationEncoder:
@@ -125,6 +132,10 @@ class ObservationEncoder:
             +-max_range, ``goal`` bounded by the flight volume, as on the env card).
         channels: lidar elevation rings; ``azimuth_bins = N / channels``.
         ground_margin: returns whose world height is below this are the ground [m].
+
+    Attributes:
+        speed_input: the space has ``target_speed``, so the encoding ends with it.
+        size: ``azimuth_bins + 15 (+ 1 with speed_input)``.
 
     Raises:
         ValueError: if ``channels`` does not divide the ray count.
@@ -139,7 +150,9 @@ class ObservationEncoder:
             )
         self.channels = channels
         self.azimuth_bins = num_rays // channels
-        self.size = self.azimuth_bins + STATE_INPUTS
+        self.speed_input = "target_speed" in observation_space.spaces
+        self.state_size = STATE_INPUTS + int(self.speed_input)
+        self.size = self.azimuth_bins + self.state_size
         self.max_range = float(observation_space["points"].high.max())
         self.ground_margin = float(ground_margin)
         # The goal Box is the flight volume (see the env card), so it normalises position.
@@ -149,19 +162,27 @@ class ObservationEncoder:
         self.volume_half = np.maximum((high - low) / 2, 1e-6)
 
     def encode(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
-        """(B, azimuth_bins + 15) float32 encoding of a batch of observations.
+        """(B, size) float32 encoding of a batch of observations.
 
         Args:
             observations: the env's keys batched: ``points`` (B, N, 3), ``hits`` (B, N),
-                ``position``/``velocity``/``goal`` (B, 3) world frame, ``attitude`` (B, 4).
+                ``position``/``velocity``/``goal`` (B, 3) world frame, ``attitude`` (B, 4),
+                and with ``speed_input`` ``target_speed`` (B, 1) [m/s].
         """
         arrays = [
             np.ascontiguousarray(observations[key], dtype=np.float32)
             for key in ("points", "hits", "position", "velocity", "attitude", "goal")
         ]
-        out = np.empty((arrays[1].shape[0], self.size), dtype=np.float32)
+        batch = arrays[1].shape[0]
+        if self.speed_input:
+            speed = np.ascontiguousarray(observations["target_speed"], dtype=np.float32)
+        else:
+            speed = np.zeros((batch, 1), dtype=np.float32)
+        out = np.empty((batch, self.size), dtype=np.float32)
         _encode_kernel(
             *arrays,
+            speed.reshape(batch, 1),
+            self.speed_input,
             self.channels,
             self.max_range,
             self.ground_margin,
@@ -207,17 +228,17 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
             nn.ReLU(),
         )
         self.state_net = nn.Sequential(
-            nn.Linear(STATE_INPUTS, state_features),
+            nn.Linear(self.encoder.state_size, state_features),
             nn.ReLU(),
         )
 
     def encode(self, observations: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """(B, azimuth_bins + 15) encoding (no gradient flows through it: no parameters)."""
+        """(B, encoder.size) encoding (no gradient flows through it: no parameters)."""
         arrays = {key: value.detach().cpu().numpy() for key, value in observations.items()}
         return torch.from_numpy(self.encoder.encode(arrays))
 
     def forward_encoded(self, encoded: torch.Tensor) -> torch.Tensor:
-        """Features of an already encoded batch (B, azimuth_bins + 15)."""
+        """Features of an already encoded batch (B, encoder.size)."""
         encoded = encoded.to(self.lidar_net[0].weight.device)
         profile, state = encoded[:, : self.azimuth_bins], encoded[:, self.azimuth_bins :]
         return torch.cat([self.lidar_net(profile), self.state_net(state)], dim=1)
