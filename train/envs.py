@@ -69,15 +69,24 @@ class ShallowInfoDummyVecEnv(DummyVecEnv):
 
 
 def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> EnvConfig:
-    """The env config trained on: ``base`` (default preset) with the training reward weights
-    and the curriculum's starting density."""
+    """The env config trained on: ``base`` (default preset) with the training reward weights,
+    commanded speeds drawn from ``[target_speed_low, target_speed_high]`` and the
+    curriculum's starting density."""
     base = base if base is not None else env_preset("default")
     reward = dataclasses.replace(
         base.reward if base.reward is not None else RewardConfig(),
         collision=hp.reward_collision,
         success=hp.reward_success,
+        speed=hp.reward_speed,
     )
-    return with_forest(dataclasses.replace(base, reward=reward), density=hp.density_start)
+    speed = (
+        hp.target_speed_low
+        if hp.target_speed_low == hp.target_speed_high
+        else (hp.target_speed_low, hp.target_speed_high)
+    )
+    return with_forest(
+        dataclasses.replace(base, reward=reward, target_speed=speed), density=hp.density_start
+    )
 
 
 def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:

@@ -53,13 +53,17 @@ class PpoHyperparameters:
         lidar_features, state_features: output widths of the extractor's two branches.
         density_start, density_end: curriculum over tree density [trees/m^2]: it rises
             linearly from ``density_start`` to ``density_end`` over the first
-            ``curriculum_fraction`` of training, then stays. ``density_end`` is above the
-            default preset's 0.1 so the agent is trained on slightly harder forests than it
-            is evaluated on.
+            ``curriculum_fraction`` of training, then stays. ``density_end`` 0.3 is the
+            densest forest of the ``speed`` suite.
         curriculum_fraction: see ``density_start``.
         reward_collision: collision penalty of the training RewardConfig (the default env
             uses 10); the other reward weights are the env's defaults.
         reward_success: success bonus of the training RewardConfig (default 10).
+        reward_speed: speed-tracking weight of the training RewardConfig (default 0.2,
+            the env's default).
+        target_speed_low, target_speed_high: each training episode's commanded speed is
+            drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
+            policy learns to fly the speed it observes.
         eval_freq: env steps between held-out evaluations.
         eval_episodes: held-out episodes per evaluation (seeds ``EVAL_SEED_OFFSET + k``).
         checkpoint_freq: env steps between checkpoints.
@@ -85,11 +89,14 @@ class PpoHyperparameters:
     net_arch: tuple[int, ...] = (128, 128)
     lidar_features: int = 64
     state_features: int = 64
-    density_start: float = 0.03
-    density_end: float = 0.12
+    density_start: float = 0.05
+    density_end: float = 0.3
     curriculum_fraction: float = 0.4
     reward_collision: float = 10.0
     reward_success: float = 10.0
+    reward_speed: float = 0.2
+    target_speed_low: float = 0.5
+    target_speed_high: float = 4.0
     eval_freq: int = 250_000
     eval_episodes: int = 50
     checkpoint_freq: int = 500_000
@@ -126,6 +133,13 @@ class PpoHyperparameters:
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"{name}={value!r} is invalid: expected trees/m^2 in [0, 1].")
+        if not (0 < self.target_speed_low <= self.target_speed_high <= 5):
+            raise ValueError(
+                f"target_speed_low={self.target_speed_low!r}, target_speed_high="
+                f"{self.target_speed_high!r} are invalid: expected 0 < low <= high <= 5 m/s."
+            )
+        if not (math.isfinite(self.reward_speed) and self.reward_speed >= 0):
+            raise ValueError(f"reward_speed={self.reward_speed!r} is invalid: expected >= 0.")
         if not self.net_arch or any(width < 1 for width in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} is invalid: expected widths >= 1.")
 
