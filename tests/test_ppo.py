@@ -196,3 +196,43 @@ def test_density_curriculum_changes_the_next_forest():
     area = env.unwrapped.config.forest.length * env.unwrapped.config.forest.width
     assert env.get_density() == 0.2
     assert env.unwrapped.forest.num_trees > 0.1 * area  # denser than the default 0.1 / m^2
+
+
+class _ConstantModel:
+    """A 'model' whose every action is the same: enough for the evaluation loop."""
+
+    def __init__(self, action: np.ndarray) -> None:
+        self.action = action
+
+    def predict(self, batch, deterministic=True):
+        return np.tile(self.action, (len(batch["hits"]), 1)), None
+
+
+def test_validation_cells_fly_each_density_and_commanded_speed_on_the_same_seeds():
+    from train.evaluation import evaluate_cells, pooled
+
+    base = EnvConfig()
+    seeds = [EVAL_SEED_OFFSET + k for k in range(3)]
+    cells = ((0.1, 1.0), (0.3, 2.5))
+    hover = _ConstantModel(np.zeros(4, dtype=np.float32))
+    results = evaluate_cells(hover, dataclasses.replace(base, time_limit=1.0), seeds, cells)
+    assert list(results) == list(cells)
+    for (_density, speed), result in results.items():
+        assert [e.seed for e in result.episodes] == seeds
+        assert all(e.target_speed == pytest.approx(speed) for e in result.episodes)
+        # Hovering at rest for the whole (1 s) flight: the speed error is 100%, and the
+        # episode times out after time_limit / control_period steps.
+        assert all(e.timeout and e.steps == 10 for e in result.episodes)
+        assert result.mean_speed_error == pytest.approx(1.0, abs=0.02)
+    assert len(pooled(results).episodes) == 6
+    # The cells' forests: the same seed at another density is another forest.
+    env = UAVForestEnv(
+        config=dataclasses.replace(base, forest=dataclasses.replace(base.forest, density=0.3))
+    )
+    env.reset(seed=seeds[0])
+    dense = len(env.unwrapped.forest.trees)
+    env = UAVForestEnv(
+        config=dataclasses.replace(base, forest=dataclasses.replace(base.forest, density=0.1))
+    )
+    env.reset(seed=seeds[0])
+    assert dense > 2 * len(env.unwrapped.forest.trees)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from train.evaluation import evaluate_model
+from train.evaluation import VALIDATION_CELLS, evaluate_cells, pooled
 from train.hyperparameters import PpoHyperparameters
 from uav_nav_gym.config import EnvConfig
 
@@ -42,23 +42,40 @@ class DensityCurriculumCallback(BaseCallback):
 class HeldOutEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps, flies the deterministic policy on held-out seeds.
 
-    Logs ``eval/success_rate`` (and collision, out-of-bounds, timeout rates, mean length)
-    to TensorBoard, appends a row to ``evaluations.jsonl`` in ``out_dir`` and saves
-    ``best_model.zip`` whenever the success rate is at least the best so far (ties go to
-    the later, longer-trained model).
+    Each seed is flown in every validation cell (:data:`train.evaluation.VALIDATION_CELLS`,
+    density x commanded speed) of ``config``. Logs ``eval/success_rate`` (pooled over the
+    cells), ``eval/speed_error`` (mean relative speed error), collision, out-of-bounds and
+    timeout rates and mean length to TensorBoard, appends a row to ``evaluations.jsonl``
+    in ``out_dir`` (with the env steps, the wall time since training started and each
+    cell's success rate: the learning curve) and saves ``best_model.zip`` whenever the
+    success rate is at least the best so far (ties go to the later, longer-trained model).
+    An evaluation also runs at the start of training, so the curve starts at step 0 (or
+    at the warm start's score).
     """
 
-    def __init__(self, config: EnvConfig, seeds: list[int], eval_freq: int, out_dir: Path) -> None:
+    def __init__(
+        self,
+        config: EnvConfig,
+        seeds: list[int],
+        eval_freq: int,
+        out_dir: Path,
+        cells: tuple[tuple[float, float], ...] = VALIDATION_CELLS,
+    ) -> None:
         super().__init__()
         self.config = config
         self.seeds = seeds
+        self.cells = cells
         self.eval_freq = eval_freq
         self.out_dir = out_dir
         self.best_success = -1.0
         self._last_eval = 0
+        self._started = time.perf_counter()
+        self._eval_seconds = 0.0
 
     def _on_training_start(self) -> None:
         self._last_eval = self.num_timesteps
+        self._started = time.perf_counter()
+        self.evaluate()
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last_eval >= self.eval_freq:
@@ -69,9 +86,11 @@ class HeldOutEvalCallback(BaseCallback):
     def evaluate(self) -> float:
         """Runs one evaluation now; returns its success rate."""
         started = time.perf_counter()
-        result = evaluate_model(self.model, self.config, self.seeds)
+        cells = evaluate_cells(self.model, self.config, self.seeds, self.cells)
+        result = pooled(cells)
         success = result.success_rate
         self.logger.record("eval/success_rate", success)
+        self.logger.record("eval/speed_error", result.mean_speed_error)
         self.logger.record("eval/collision_rate", result.rate("collision"))
         self.logger.record("eval/out_of_bounds_rate", result.rate("out_of_bounds"))
         self.logger.record("eval/timeout_rate", result.rate("timeout"))
@@ -84,9 +103,18 @@ class HeldOutEvalCallback(BaseCallback):
             "out_of_bounds_rate": result.rate("out_of_bounds"),
             "timeout_rate": result.rate("timeout"),
             "mean_steps": result.mean_steps,
+            "speed_error": result.mean_speed_error,
+            "cells": {
+                f"{density:g}@{speed:g}": cell.success_rate
+                for (density, speed), cell in cells.items()
+            },
             "episodes": len(result.episodes),
             "seconds": time.perf_counter() - started,
+            # Training wall time so far, without the evaluations themselves, so the curves
+            # of runs with different evaluation schedules compare.
+            "training_wall_time_s": started - self._started - self._eval_seconds,
         }
+        self._eval_seconds += row["seconds"]
         with (self.out_dir / "evaluations.jsonl").open("a") as file:
             file.write(json.dumps(row) + "\n")
         if success >= self.best_success:

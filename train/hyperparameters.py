@@ -65,7 +65,9 @@ class PpoHyperparameters:
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.
         eval_freq: env steps between held-out evaluations.
-        eval_episodes: held-out episodes per evaluation (seeds ``EVAL_SEED_OFFSET + k``).
+        eval_episodes: held-out seeds per validation cell and evaluation (seeds
+            ``EVAL_SEED_OFFSET + k``, each flown in every cell of
+            ``train.evaluation.VALIDATION_CELLS``).
         checkpoint_freq: env steps between checkpoints.
     """
 
@@ -98,7 +100,7 @@ class PpoHyperparameters:
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
     eval_freq: int = 250_000
-    eval_episodes: int = 50
+    eval_episodes: int = 10
     checkpoint_freq: int = 500_000
 
     def __post_init__(self) -> None:
