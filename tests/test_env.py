@@ -237,8 +237,8 @@ def test_reward_is_the_sum_of_its_terms_and_info_keys_are_stable():
 
 @pytest.mark.parametrize("target_speed", [0.5, 1.0, 3.0])
 def test_speed_term_is_the_relative_speed_error_of_the_flown_velocity(target_speed):
-    """Closed form: at rest the error is 100%; in free fall after k steps |v| = g k tau
-    (drag off), so the term is -w * min(1, |g k tau - v_c| / v_c) on every step."""
+    """Closed form: in free fall after k steps |v| = g k tau (drag off), so the term is
+    -w * |g k tau - v_c| * tau on every step."""
     from uav_nav_gym.config import RewardConfig, VehicleConfig
 
     vehicle = VehicleConfig(drag=(0.0, 0.0, 0.0))
@@ -253,7 +253,7 @@ def test_speed_term_is_the_relative_speed_error_of_the_flown_velocity(target_spe
         *_, info = env.step(falling)
         speed = 9.81 * k * config.control_period
         assert float(np.linalg.norm(info["velocity"])) == pytest.approx(speed, rel=1e-6)
-        expected = -0.7 * min(1.0, abs(speed - target_speed) / target_speed)
+        expected = -0.7 * abs(speed - target_speed) * config.control_period
         assert info["reward_speed"] == pytest.approx(expected, rel=1e-5)
 
 
@@ -261,7 +261,7 @@ def test_speed_weight_zero_gives_back_the_reward_without_the_term():
     from uav_nav_gym.config import RewardConfig
 
     rewards = []
-    for weight in (0.0, 0.2):
+    for weight in (0.0, 2.0):
         env = UAVForestEnv(config=EnvConfig(reward=RewardConfig(speed=weight)))
         env.reset(seed=3)
         step_rewards = []

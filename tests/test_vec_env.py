@@ -159,7 +159,7 @@ def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
     actions, clearance = rng.uniform(-1, 1, (n, 4)), rng.uniform(-0.5, 2.0, n)
     speed, target = rng.uniform(0, 6, n), rng.uniform(0.1, 5, n)
     batch = rewards.reward_terms_batch(
-        weights, previous, now, reached, failed, actions, clearance, speed, target
+        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1
     )
     for b in range(n):
         single = rewards.reward_terms(
@@ -172,6 +172,7 @@ def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
             clearance[b],
             speed[b],
             target[b],
+            0.1,
         )
         assert {name: batch[name][b] for name in single} == single
 

@@ -59,7 +59,7 @@ class PpoHyperparameters:
         reward_collision: collision penalty of the training RewardConfig (the default env
             uses 10); the other reward weights are the env's defaults.
         reward_success: success bonus of the training RewardConfig (default 10).
-        reward_speed: speed-tracking weight of the training RewardConfig (default 0.2,
+        reward_speed: speed-tracking weight of the training RewardConfig (default 2,
             the env's default).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
@@ -96,7 +96,7 @@ class PpoHyperparameters:
     curriculum_fraction: float = 0.4
     reward_collision: float = 10.0
     reward_success: float = 10.0
-    reward_speed: float = 0.2
+    reward_speed: float = 2.0
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
     eval_freq: int = 250_000

@@ -300,11 +300,11 @@ class RewardConfig:
             ``proximity_distance``.
         proximity_distance: clearance below which the proximity penalty acts [m].
         time: penalty per step (encourages finishing).
-        speed: penalty per step at a speed error of 100% of the commanded speed (or more),
-            proportional below (see :mod:`uav_nav_gym.rewards`). The default 0.2 per step
-            outweighs what flying faster gains through discounting at any commanded speed
-            in (0, 5] m/s (progress pays ``progress * v * control_period`` per step), so a
-            trained agent holds the commanded speed (train/README and the PPO's card).
+        speed: penalty per metre of speed mismatch, ``| |v| - v_c | * control_period``
+            (see :mod:`uav_nav_gym.rewards`). Above ``progress`` (1), flying faster than
+            commanded loses more than the progress it gains; the default 2 keeps that true
+            with the success bonus's discounting, and the PPO trained with it holds the
+            commanded speed (its model card).
     """
 
     progress: float = 1.0
@@ -314,7 +314,7 @@ class RewardConfig:
     proximity: float = 0.1
     proximity_distance: float = 0.5
     time: float = 0.0
-    speed: float = 0.2
+    speed: float = 2.0
 
     def __post_init__(self) -> None:
         for name in (

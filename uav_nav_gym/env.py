@@ -32,8 +32,8 @@ World frame: x along the course (start -> goal roughly +x), y left, z up, ground
 ## Rewards
 The sum of the named terms of :mod:`uav_nav_gym.rewards` (progress, success, collision,
 control effort, proximity, time, speed), each reported in ``info`` as ``reward_<name>``.
-``speed`` penalises the flown speed's error against ``target_speed`` (weight
-``RewardConfig.speed``, 0.2 per step at a 100% error).
+``speed`` penalises the flown speed's error against ``target_speed``:
+``-RewardConfig.speed * ||v| - v_c| * control_period`` (weight 2 per metre of mismatch).
 
 ## Starting State
 Level, at rest, at the forest's start, facing the goal (body x points at the goal's
@@ -99,7 +99,7 @@ forest; any other key raises ``ValueError``.
 - v0 (issue 14): robustness options ``wind``, ``sensor_faults``, ``action_delay``,
   ``mismatch`` (see above), all off by default; ``info["wind"]`` added. With every option
   off, observations, rewards and dynamics are bit-identical to before.
-- v0 (issue 13): reward term ``speed`` added, ``-0.2 * min(1, ||v| - v_c| / v_c)`` per step
+- v0 (issue 13): reward term ``speed`` added, ``-2 * ||v| - v_c| * control_period`` per step
   by default (``RewardConfig.speed``; 0 restores the previous reward exactly), reported as
   ``info["reward_speed"]``. Observations and dynamics are unchanged.
 """
@@ -318,6 +318,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             surface_clearance=clearance - radius,
             speed=speed,
             target_speed=float(self._target_speed32[0]),
+            control_period=self.config.control_period,
         )
         self._goal_distance = goal_distance
         if self.render_mode is not None:

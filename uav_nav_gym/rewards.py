@@ -10,9 +10,12 @@ Each term is a float per step:
 - ``proximity``: ``-w_proximity * max(0, 1 - clearance / proximity_distance)``, where
   clearance is the distance from the vehicle's surface to the nearest trunk [m];
 - ``time``: ``-w_time`` every step;
-- ``speed``: ``-w_speed * min(1, | |v| - v_c | / v_c)``, the flown speed ``|v|`` at the end
-  of the step [m/s] against the commanded speed ``v_c`` (``obs["target_speed"]``) as a
-  fraction of it, capped at 1 so a stop near trunks costs no more than a 100% error.
+- ``speed``: ``-w_speed * | |v| - v_c | * tau``, the flown speed ``|v|`` at the end of the
+  step [m/s] against the commanded speed ``v_c`` (``obs["target_speed"]``), times the
+  control period ``tau`` [s]: metres of speed mismatch, in the progress term's unit. With
+  ``w_speed > w_progress`` flying faster than commanded never pays: each extra m/s gains
+  ``w_progress * tau`` of progress per step and costs ``w_speed * tau`` (the default 2 also
+  covers what the earlier success bonus gains through discounting).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ def reward_terms(
     surface_clearance: float,
     speed: float,
     target_speed: float,
+    control_period: float,
 ) -> dict[str, float]:
     """The named terms of one step (see the module docstring); ``sum(values)`` is the reward.
 
@@ -53,8 +57,8 @@ def reward_terms(
         surface_clearance: distance from the vehicle surface to the nearest trunk [m].
         speed: flown speed ``|v|`` at the end of the step [m/s].
         target_speed: the episode's commanded speed [m/s], > 0.
+        control_period: the step's duration [s].
     """
-    speed_error = min(1.0, abs(speed - target_speed) / target_speed)
     closeness = max(0.0, 1.0 - max(surface_clearance, 0.0) / weights.proximity_distance)
     return {
         "progress": weights.progress * (previous_goal_distance - goal_distance),
@@ -63,7 +67,7 @@ def reward_terms(
         "control_effort": -weights.control_effort * float(np.dot(action, action)),
         "proximity": -weights.proximity * closeness,
         "time": -weights.time,
-        "speed": -weights.speed * speed_error,
+        "speed": -weights.speed * abs(speed - target_speed) * control_period,
     }
 
 
@@ -82,12 +86,13 @@ def reward_terms_batch(
     surface_clearance: np.ndarray,
     speed: np.ndarray,
     target_speed: np.ndarray,
+    control_period: float,
 ) -> dict[str, np.ndarray]:
     """:func:`reward_terms` for ``B`` envs at once: each term is a (B,) array.
 
-    Args: as :func:`reward_terms`, each with a leading batch axis (``actions`` (B, 4)).
+    Args: as :func:`reward_terms`, each with a leading batch axis (``actions`` (B, 4));
+    ``control_period`` is shared.
     """
-    speed_error = np.minimum(1.0, np.abs(speed - target_speed) / target_speed)
     closeness = np.maximum(
         0.0, 1.0 - np.maximum(surface_clearance, 0.0) / weights.proximity_distance
     )
@@ -100,5 +105,5 @@ def reward_terms_batch(
         "control_effort": -weights.control_effort * effort,
         "proximity": -weights.proximity * closeness,
         "time": np.full(batch, -weights.time),
-        "speed": -weights.speed * speed_error,
+        "speed": -weights.speed * np.abs(speed - target_speed) * control_period,
     }

@@ -192,6 +192,7 @@ class BatchedVecEnv(DummyVecEnv):
             speed=speed,
             # float32 -> float64 exactly as the single env's float(target_speed32[0]).
             target_speed=self.buf_obs["target_speed"][:, 0].astype(np.float64),
+            control_period=config.control_period,
         )
         self._goal_distance = goal_distance
         reward = np.zeros(self.num_envs)
