@@ -84,12 +84,16 @@ class DemoSettings:
         density_low, density_high: tree density range [trees/m^2], drawn per episode.
         seed_offset: episode ``k`` flies seed ``seed_offset + k``; must keep every seed
             below ``EVAL_SEED_OFFSET`` (10^6).
+        base: the env before the training reward, speeds and density are applied
+            (:func:`train.envs.training_config`'s ``base``); None = the ``default`` preset,
+            as the PPO trains on.
     """
 
     demonstrator: Demonstrator = "oracle"
     density_low: float = DENSITY_RANGE[0]
     density_high: float = DENSITY_RANGE[1]
     seed_offset: int = DEMO_SEED_OFFSET
+    base: EnvConfig | None = None
 
     def __post_init__(self) -> None:
         if self.demonstrator not in DEMONSTRATORS:
@@ -123,9 +127,11 @@ def episode_density(seed: int, low: float, high: float) -> float:
     return float(rng.uniform(low, high))
 
 
-def episode_config(hp: PpoHyperparameters, density: float) -> EnvConfig:
-    """The training ``EnvConfig`` of ``hp`` with ``density`` trees/m^2."""
-    return with_forest(training_config(hp), density=float(density))
+def episode_config(
+    hp: PpoHyperparameters, density: float, base: EnvConfig | None = None
+) -> EnvConfig:
+    """The training ``EnvConfig`` of ``hp`` (on ``base``) with ``density`` trees/m^2."""
+    return with_forest(training_config(hp, base), density=float(density))
 
 
 def make_demonstrator(name: str, spec: Any) -> Any:
@@ -163,7 +169,7 @@ def fly_episode(
     from uav_nav_gym.env import UAVForestEnv
 
     density = episode_density(seed, settings.density_low, settings.density_high)
-    config = episode_config(hp, density)
+    config = episode_config(hp, density, settings.base)
     env = UAVForestEnv(config=config)
     try:
         encoder = ObservationEncoder(env.observation_space, config.lidar.channels, GROUND_MARGIN)
@@ -456,6 +462,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.out, seeds, hp, settings, workers=args.workers, progress=not args.no_progress_bar
     )
     wall = time.perf_counter() - started
+    summary_path = args.out / "summary.json"
+    previous = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     wanted = set(seeds)
     rows = [row for row in read_rows(args.out) if row["seed"] in wanted]
     steps_now = sum(row["steps"] for row in flown)
@@ -470,11 +478,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "workers": args.workers,
         "episodes_this_run": len(flown),
         "wall_time_s_this_run": round(wall, 1),
+        # Every run's collection time in this folder (a resumed collection adds up).
+        "wall_time_s": round(float(previous.get("wall_time_s", 0.0)) + wall, 1),
         "episodes_per_s": round(len(flown) / wall, 3) if flown and wall > 0 else None,
         "steps_per_s": round(steps_now / wall, 1) if flown and wall > 0 else None,
         **summarize(rows),
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary_path.write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
     return 0
 

@@ -217,8 +217,14 @@ def action_mean(policy: Any, observations: torch.Tensor) -> torch.Tensor:
     return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
+def state_value(policy: Any, observations: torch.Tensor) -> torch.Tensor:
+    """(B, 1) the critic's value for encoded observations (B, D)."""
+    features = policy.extract_features(observations)
+    return policy.value_net(policy.mlp_extractor.forward_critic(features))
+
+
 def _fit(
-    parameters: list[nn.Parameter],
+    groups: list[dict[str, Any]],
     loss_of: Any,
     inputs: torch.Tensor,
     targets: torch.Tensor,
@@ -228,8 +234,12 @@ def _fit(
     generator: torch.Generator,
 ) -> dict[str, Any]:
     """Adam on ``loss_of(inputs[batch], targets[batch])`` (a mean over the batch) with early
-    stopping on the validation loss; the best epoch's parameters are restored."""
-    optimizer = torch.optim.Adam(parameters, lr=settings.learning_rate)
+    stopping on the validation loss; the best epoch's parameters are restored.
+
+    ``groups``: Adam parameter groups (``{"params": [...]}``, optionally with their own
+    ``lr``; the default is ``settings.learning_rate``)."""
+    optimizer = torch.optim.Adam(groups, lr=settings.learning_rate)
+    parameters: list[nn.Parameter] = [p for group in groups for p in group["params"]]
     train_t = torch.from_numpy(train_idx)
     val_t = torch.from_numpy(val_idx)
 
@@ -250,7 +260,7 @@ def _fit(
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            total += float(loss) * len(batch)
+            total += loss.item() * len(batch)
         train_loss = total / len(order)
         epochs = epoch
         current = validation_loss()
@@ -274,7 +284,19 @@ def fit(
     model: PPO, dataset: Dataset, settings: CloningSettings, hp: PpoHyperparameters
 ) -> dict[str, Any]:
     """Fit ``model``'s actor, then its critic, to ``dataset`` and set its ``log_std``
-    (module docstring); returns the fit's figures."""
+    (module docstring); returns the fit's figures. Runs on ``hp.torch_threads`` threads
+    (restored afterwards): the network is small, and extra threads only contend."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(hp.torch_threads)
+    try:
+        return _fit_actor_critic(model, dataset, settings, hp)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit_actor_critic(
+    model: PPO, dataset: Dataset, settings: CloningSettings, hp: PpoHyperparameters
+) -> dict[str, Any]:
     if len(dataset) < 2:
         raise ValueError(f"dataset has {len(dataset)} samples: expected at least 2.")
     policy = model.policy
@@ -299,7 +321,7 @@ def fit(
         *policy.action_net.parameters(),
     ]
     actor = _fit(
-        actor_parameters,
+        [{"params": actor_parameters}],
         lambda x, y: torch.mean((action_mean(policy, x) - y) ** 2),
         observations,
         actions,
@@ -313,12 +335,21 @@ def fit(
         residual = action_mean(policy, observations[torch.from_numpy(val_idx)])
         residual = residual - actions[torch.from_numpy(val_idx)]
         rms = torch.sqrt(torch.mean(residual**2, dim=0)).numpy()
-    critic_parameters = [
-        *policy.mlp_extractor.value_net.parameters(),
-        *policy.value_net.parameters(),
-    ]
+    # The value head starts at the returns' mean and scale, and its step size is scaled
+    # alike: Adam moves each parameter by about the learning rate per step, so a head sized
+    # for unit targets would take thousands of steps just to reach returns of tens.
+    scale = float(max(np.std(dataset.returns[train_idx]), 1e-3))
+    with torch.no_grad():
+        policy.value_net.weight.mul_(scale)
+        policy.value_net.bias.fill_(float(np.mean(dataset.returns[train_idx])))
     critic = _fit(
-        critic_parameters,
+        [
+            {"params": list(policy.mlp_extractor.value_net.parameters())},
+            {
+                "params": list(policy.value_net.parameters()),
+                "lr": settings.learning_rate * scale,
+            },
+        ],
         lambda f, g: torch.mean(
             (policy.value_net(policy.mlp_extractor.forward_critic(f)) - g) ** 2
         ),
@@ -508,13 +539,39 @@ def clone(
         rounds.append(entry)
         LOGGER.info("round %d: %s", round_index, json.dumps(entry))
     model.save(out_dir / "bc_model.zip")
+    collection_s = demo_collection_time(demos)
+    cloning_s = sum(r["fit_time_s"] + r.get("dagger_time_s", 0.0) for r in rounds)
     return {
+        # What the warm start cost before PPO's first step (train.learning_curves --prior):
+        # every env step flown for it (demonstrations, failures included, and DAgger) and
+        # the wall time of collecting and cloning; the validation flights are not counted,
+        # as PPO's curve does not count its evaluations.
+        "env_steps": int(sum(len(e["rewards"]) for e in episodes)),
+        "wall_time_s": round(collection_s + cloning_s, 1),
+        "demo_collection_time_s": round(collection_s, 1),
+        "cloning_and_dagger_time_s": round(cloning_s, 1),
+        "validation_time_s": round(sum(r.get("validation_time_s", 0.0) for r in rounds), 1),
         "demos": [str(d) for d in demos],
         "settings": asdict(settings),
         "hyperparameters_preset_fields": {"gamma": hp.gamma, "log_std_init": hp.log_std_init},
         "dagger_rounds": dagger_rounds,
         "rounds": rounds,
     }
+
+
+def demo_collection_time(demos: Sequence[Path]) -> float:
+    """Seconds spent collecting the demonstrations in ``demos`` (their ``summary.json``)."""
+    total = 0.0
+    for directory in demos:
+        path = Path(directory) / "summary.json"
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"{path} does not exist: the demonstrations' collection time is part of the "
+                "warm start's cost; collect with `python -m train.demonstrations`, which "
+                "writes it."
+            )
+        total += float(json.loads(path.read_text())["wall_time_s"])
+    return total
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -581,7 +638,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "command": "python -m train.imitation "
         + shlex.join(sys.argv[1:] if argv is None else list(argv)),
         "preset": args.preset,
-        "wall_time_s": round(time.perf_counter() - started, 1),
+        "imitation_run_time_s": round(time.perf_counter() - started, 1),
         **summary,
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -116,6 +116,7 @@ def train(
     base_config: EnvConfig | None = None,
     tensorboard: bool = True,
     command: str | None = None,
+    init: Path | None = None,
 ) -> tuple[PPO, dict[str, Any]]:
     """Train (or resume) a run; returns the trained model (still in memory, its envs
     closed) and the summary also written to ``out_dir/summary.json``.
@@ -125,7 +126,11 @@ def train(
             applied (default preset); held-out evaluation flies it with the default reward.
         resume: a checkpoint ``.zip``; training continues up to ``hp.total_timesteps``
             total steps, counting the checkpoint's.
+        init: a model ``.zip`` of the same preset (``python -m train.imitation``) whose
+            policy parameters the fresh PPO starts from (a warm start; not with ``resume``).
     """
+    if resume is not None and init is not None:
+        raise ValueError("--init and --resume are exclusive: a resumed run has its parameters.")
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(hp.torch_threads)
     set_random_seed(hp.seed)
@@ -140,6 +145,10 @@ def train(
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
     else:
         model = build_model(hp, vec_env, config, tb_dir)
+        if init is not None:
+            from train.imitation import load_warm_start  # the loading logic lives there
+
+            load_warm_start(model, init)
     already = model.num_timesteps
     remaining = max(0, hp.total_timesteps - already)
 
@@ -169,6 +178,7 @@ def train(
         "command": command,
         "hyperparameters": hp.as_dict(),
         "resumed_from": str(resume) if resume else None,
+        "initialised_from": str(init) if init else None,
         "timesteps": int(model.num_timesteps),
         "timesteps_this_run": int(trained),
         "wall_time_s": round(wall, 1),
@@ -202,6 +212,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--torch-threads", type=int, help="torch intra-op threads (default 1)")
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
+    parser.add_argument("--init", type=Path, help="cloned model .zip to warm-start from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     return parser
 
@@ -225,7 +236,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     command = "python -m train.ppo " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     _, summary = train(
-        hp, args.out, resume=args.resume, progress_bar=not args.no_progress_bar, command=command
+        hp,
+        args.out,
+        resume=args.resume,
+        progress_bar=not args.no_progress_bar,
+        command=command,
+        init=args.init,
     )
     print(json.dumps(summary, indent=2))
     return 0
