@@ -3,6 +3,7 @@ train.imitation, ``train.ppo --init``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -32,6 +33,7 @@ from train.imitation import (
     build_dataset,
     fit,
     load_warm_start,
+    mirror,
     new_student,
     state_value,
 )
@@ -187,6 +189,15 @@ def test_saved_clone_flies_as_ppo_policy_and_warm_starts_ppo(
     np.testing.assert_allclose(action, expected, atol=1e-5)
     env.step(action)
 
+    # A DAgger episode: the student flies, the demonstrator labels every visited state.
+    collect(tmp_path / "dagger", [700_000], SMOKE, SPARSE, workers=1, student=path, progress=False)
+    (episode,) = load_shards([tmp_path / "dagger"])
+    assert str(episode["flown_by"]) == "student" and str(episode["demonstrator"]) == "oracle"
+    with torch.no_grad():
+        student = action_mean(model.policy, torch.from_numpy(episode["observations"])).numpy()
+    np.testing.assert_allclose(episode["flown"], np.clip(student, -1, 1), atol=1e-5)
+    assert not np.allclose(episode["actions"], episode["flown"], atol=1e-3)
+
     # train.ppo --init: the PPO starts from exactly the clone's parameters (learning is
     # skipped so that the parameters at its start are what gets saved).
     from train import ppo
@@ -257,3 +268,35 @@ def test_demo_seeds_stay_below_the_held_out_seeds() -> None:
         DemoSettings(seed_offset=EVAL_SEED_OFFSET - 5).seeds(10)
     with pytest.raises(ValueError, match="validation_fraction"):
         CloningSettings(validation_fraction=1.0)
+
+
+def test_mirror_matches_a_flight_in_the_mirrored_forest() -> None:
+    """The mirror of a flight's encodings and actions is the flight, with mirrored actions,
+    through the forest mirrored y -> -y (the simulator is the independent answer)."""
+    config = dataclasses.replace(training_config(SMOKE), target_speed=2.0)
+    env, twin = UAVForestEnv(config=config), UAVForestEnv(config=config)
+    obs, _ = env.reset(seed=123)
+    forest = env.unwrapped.forest
+    flip = np.array([1.0, -1.0, 1.0])
+    trees = forest.trees.copy()
+    trees[:, 1] *= -1
+    twin_obs, _ = twin.reset(
+        seed=123, options={"trees": trees, "start": forest.start * flip, "goal": forest.goal * flip}
+    )
+    encoder = ObservationEncoder(env.observation_space, 16, GROUND_MARGIN)
+    rng = np.random.default_rng(5)
+    encoded, mirrored, actions = [], [], []
+    for _ in range(25):
+        # Hover thrust plus a varied command: it rolls, pitches and yaws both ways.
+        offset = np.array([0.05, 0.0, 0.2, 0.0])
+        action = np.clip(rng.normal(0.0, 0.3, 4) + offset, -1, 1).astype(np.float32)
+        twin_action = action * np.array([1, -1, 1, -1], dtype=np.float32)
+        encoded.append(encoder.encode({k: v[None] for k, v in obs.items()})[0])
+        mirrored.append(encoder.encode({k: v[None] for k, v in twin_obs.items()})[0])
+        actions.append(action)
+        obs, *_ = env.step(action)
+        twin_obs, *_ = twin.step(twin_action)
+    flipped, flipped_actions = mirror(np.array(encoded), np.array(actions), 90)
+    np.testing.assert_allclose(flipped, np.array(mirrored), atol=2e-4)
+    np.testing.assert_array_equal(flipped_actions[:, [0, 2]], np.array(actions)[:, [0, 2]])
+    np.testing.assert_array_equal(flipped_actions[:, [1, 3]], -np.array(actions)[:, [1, 3]])

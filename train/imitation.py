@@ -57,6 +57,7 @@ import logging
 import shlex
 import sys
 import time
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -102,6 +103,8 @@ class CloningSettings:
         min_log_std: the least log std the residual rule may give.
         include_failures: keep the demonstrator's failed episodes (default: dropped;
             DAgger's student episodes are always kept).
+        mirror: add every sample's mirror image y -> -y (:func:`mirror`): twice the data
+            for no flight, and a student that dodges left as well as right.
         seed: torch's seed (initialisation, shuffling) and the split's.
     """
 
@@ -113,6 +116,7 @@ class CloningSettings:
     log_std: float | None = None
     min_log_std: float = -3.0
     include_failures: bool = False
+    mirror: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -187,6 +191,51 @@ def build_dataset(
     )
 
 
+# Encoding inputs (after the azimuth profile) that change sign under the mirror y -> -y:
+# the goal direction's and the velocity's y (yaw frame), world up's body y component, the
+# position's y in the flight volume (centred on y = 0) and the heading's sine; see
+# planners.ppo.features (state row 1, 5, 8, 11, 14).
+_MIRRORED_STATE = (1, 5, 8, 11, 14)
+_MIRRORED_ACTIONS = (1, 3)  # roll and yaw rate
+
+
+def mirror(
+    observations: np.ndarray, actions: np.ndarray, azimuth_bins: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same samples in the forest mirrored about the x-z plane (y -> -y).
+
+    The task is symmetric under that mirror (the forest generator, the flight volume, the
+    dynamics and the reward are), so a demonstration mirrored is a demonstration: the
+    azimuth profile runs the other way round (bin ``k`` -> ``-k mod bins``; bin 0 looks
+    straight ahead), the y-like state inputs change sign and so do the roll and yaw-rate
+    commands. ``tests/test_imitation.py`` checks it against a flight in a mirrored forest.
+
+    Args:
+        observations: (N, D) encodings (``azimuth_bins`` profile, then the state).
+        actions: (N, 4) normalised actions.
+    """
+    profile = observations[:, :azimuth_bins]
+    flipped = observations.copy()
+    flipped[:, :azimuth_bins] = profile[:, (-np.arange(azimuth_bins)) % azimuth_bins]
+    for column in _MIRRORED_STATE:
+        flipped[:, azimuth_bins + column] *= -1
+    mirrored_actions = actions.copy()
+    mirrored_actions[:, list(_MIRRORED_ACTIONS)] *= -1
+    return flipped, mirrored_actions
+
+
+def with_mirror(dataset: Dataset, azimuth_bins: int) -> Dataset:
+    """``dataset`` plus its mirror image (:func:`mirror`); a mirrored sample stays in its
+    episode, so the split by episode keeps both sides of an episode together."""
+    observations, actions = mirror(dataset.observations, dataset.actions, azimuth_bins)
+    return Dataset(
+        observations=np.concatenate([dataset.observations, observations]),
+        actions=np.concatenate([dataset.actions, actions]),
+        returns=np.concatenate([dataset.returns, dataset.returns]),
+        episodes=np.concatenate([dataset.episodes, dataset.episodes]),
+    )
+
+
 def split_by_episode(dataset: Dataset, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(train, validation) sample indices; whole episodes go to one side (at least one each
     when there are two or more episodes)."""
@@ -208,7 +257,10 @@ def new_student(hp: PpoHyperparameters) -> PPO:
     from uav_nav_gym.env import UAVForestEnv
 
     config = training_config(hp)
-    return build_model(hp, UAVForestEnv(config=config), config, None)
+    with warnings.catch_warnings():
+        # SB3 warns that one env's rollout is shorter than a minibatch: it never rolls out.
+        warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+        return build_model(hp, UAVForestEnv(config=config), config, None)
 
 
 def action_mean(policy: Any, observations: torch.Tensor) -> torch.Tensor:
@@ -527,6 +579,8 @@ def clone(
             entry["dagger_time_s"] = round(time.perf_counter() - started, 1)
         fit_started = time.perf_counter()
         dataset = build_dataset(episodes, hp.gamma, settings.include_failures)
+        if settings.mirror:
+            dataset = with_mirror(dataset, model.policy.features_extractor.azimuth_bins)
         entry["episodes"] = len(np.unique(dataset.episodes))
         entry["fit"] = fit(model, dataset, settings, hp)
         entry["fit_time_s"] = round(time.perf_counter() - fit_started, 1)
@@ -537,6 +591,8 @@ def clone(
             entry["validation"] = evaluate_cells(path, eval_episodes, workers)
             entry["validation_time_s"] = round(time.perf_counter() - eval_started, 1)
         rounds.append(entry)
+        with (out_dir / "rounds.jsonl").open("a") as log:  # kept if a later round is cut
+            log.write(json.dumps(entry) + "\n")
         LOGGER.info("round %d: %s", round_index, json.dumps(entry))
     model.save(out_dir / "bc_model.zip")
     collection_s = demo_collection_time(demos)
@@ -599,6 +655,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--include-failures", action="store_true", help="keep failed demonstrations"
     )
+    parser.add_argument(
+        "--no-mirror", action="store_true", help="no mirrored copies of the samples"
+    )
     parser.add_argument("--seed", type=int, default=0, help="torch and split seed")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide progress bars")
     return parser
@@ -616,6 +675,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             patience=args.patience,
             log_std=args.log_std,
             include_failures=args.include_failures,
+            mirror=not args.no_mirror,
             seed=args.seed,
         )
     except ValueError as error:
