@@ -190,11 +190,24 @@ def test_saved_clone_flies_as_ppo_policy_and_warm_starts_ppo(
     env.step(action)
 
     # A DAgger episode: the student flies, the demonstrator labels every visited state.
-    collect(tmp_path / "dagger", [700_000], SMOKE, SPARSE, workers=1, student=path, progress=False)
+    # (The student must know the short forest's flight volume: the encoding scales the
+    # position by it.)
+    short = new_student(SMOKE, SHORT)
+    short.policy.load_state_dict(model.policy.state_dict())
+    short.save(tmp_path / "short.zip")
+    collect(
+        tmp_path / "dagger",
+        [700_000],
+        SMOKE,
+        SPARSE,
+        workers=1,
+        student=tmp_path / "short.zip",
+        progress=False,
+    )
     (episode,) = load_shards([tmp_path / "dagger"])
     assert str(episode["flown_by"]) == "student" and str(episode["demonstrator"]) == "oracle"
     with torch.no_grad():
-        student = action_mean(model.policy, torch.from_numpy(episode["observations"])).numpy()
+        student = action_mean(short.policy, torch.from_numpy(episode["observations"])).numpy()
     np.testing.assert_allclose(episode["flown"], np.clip(student, -1, 1), atol=1e-5)
     assert not np.allclose(episode["actions"], episode["flown"], atol=1e-3)
 

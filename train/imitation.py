@@ -26,6 +26,10 @@ encodings directly (no point clouds are kept or re-encoded).
   starts with (a full-scale std on a clone that flies would throw away most of its
   successes in the first rollouts). ``--log-std X`` sets it by hand.
 
+- *Mirror* (on by default, ``--no-mirror``): every sample is also added mirrored about
+  the x-z plane (:func:`mirror`): the task is symmetric, so that doubles the data for no
+  flight (the demonstrator's few-ms-per-step decisions are the pipeline's cost).
+
 Both stages hold out a validation split *by episode* (neighbouring steps are nearly
 identical, so a split by step would validate on the training set), stop early when the
 validation loss has not improved for ``patience`` epochs, and keep the best epoch.
@@ -78,6 +82,7 @@ from train.demonstrations import (
     parallel_map,
 )
 from train.hyperparameters import EVAL_SEED_OFFSET, PRESET_NAMES, PpoHyperparameters, preset
+from uav_nav_gym.config import EnvConfig
 
 LOGGER = logging.getLogger(__name__)
 
@@ -250,13 +255,14 @@ def split_by_episode(dataset: Dataset, fraction: float, seed: int) -> tuple[np.n
     return np.flatnonzero(~validation), np.flatnonzero(validation)
 
 
-def new_student(hp: PpoHyperparameters) -> PPO:
-    """The PPO of ``train.ppo.build_model`` for ``hp`` on its training env (untrained)."""
+def new_student(hp: PpoHyperparameters, base: EnvConfig | None = None) -> PPO:
+    """The PPO of ``train.ppo.build_model`` for ``hp`` on its training env (untrained);
+    ``base`` as in :func:`train.envs.training_config` (None: the default preset)."""
     from train.envs import training_config
     from train.ppo import build_model
     from uav_nav_gym.env import UAVForestEnv
 
-    config = training_config(hp)
+    config = training_config(hp, base)
     with warnings.catch_warnings():
         # SB3 warns that one env's rollout is shorter than a minibatch: it never rolls out.
         warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
