@@ -64,3 +64,15 @@ class EncodedRolloutBuffer(RolloutBuffer):
     ) -> None:
         """Add one step of ``n_envs`` samples; ``obs`` is the vec env's raw ``Dict`` batch."""
         super().add(self.encoder.encode(obs), action, reward, episode_start, value, log_prob)
+
+    def add_encoded(
+        self,
+        encoded: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        episode_start: np.ndarray,
+        value: torch.Tensor,
+        log_prob: torch.Tensor,
+    ) -> None:
+        """:meth:`add` for a batch already encoded by ``self.encoder``: (n_envs, size)."""
+        super().add(encoded, action, reward, episode_start, value, log_prob)

@@ -42,6 +42,7 @@ from planners.ppo.features import GROUND_MARGIN, LidarActorCriticPolicy, LidarGo
 from train.buffers import EncodedRolloutBuffer
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
+from train.rollout import EncodedPPO
 from train.evaluation import held_out_seeds
 from train.hyperparameters import PRESET_NAMES, VEC_ENV_KINDS, PpoHyperparameters, preset
 from uav_nav_gym.config import EnvConfig
@@ -76,13 +77,25 @@ def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
     }
 
 
+def algorithm(sb3_rollouts: bool = False) -> type[PPO]:
+    """The PPO class trained: :class:`train.rollout.EncodedPPO` (lean rollouts, same
+    math), or with ``sb3_rollouts`` SB3's own ``PPO`` (its ``collect_rollouts``; the
+    pipeline before the lean one, kept for ``benchmarks/bench_training.py`` and tests)."""
+    return PPO if sb3_rollouts else EncodedPPO
+
+
 def build_model(
-    hp: PpoHyperparameters, env: Any, config: EnvConfig, tensorboard: str | None
+    hp: PpoHyperparameters,
+    env: Any,
+    config: EnvConfig,
+    tensorboard: str | None,
+    sb3_rollouts: bool = False,
 ) -> PPO:
-    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU)."""
+    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU); ``sb3_rollouts``:
+    see :func:`algorithm`."""
     architecture = policy_kwargs(hp, config)
     extractor = architecture["features_extractor_kwargs"]
-    return PPO(
+    return algorithm(sb3_rollouts)(
         LidarActorCriticPolicy,
         env,
         rollout_buffer_class=EncodedRolloutBuffer,
@@ -116,6 +129,7 @@ def train(
     base_config: EnvConfig | None = None,
     tensorboard: bool = True,
     command: str | None = None,
+    sb3_rollouts: bool = False,
 ) -> tuple[PPO, dict[str, Any]]:
     """Train (or resume) a run; returns the trained model (still in memory, its envs
     closed) and the summary also written to ``out_dir/summary.json``.
@@ -125,6 +139,7 @@ def train(
             applied (default preset); held-out evaluation flies it with the default reward.
         resume: a checkpoint ``.zip``; training continues up to ``hp.total_timesteps``
             total steps, counting the checkpoint's.
+        sb3_rollouts: collect with SB3's ``collect_rollouts`` (see :func:`algorithm`).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(hp.torch_threads)
@@ -136,10 +151,12 @@ def train(
     if resume is not None:
         if not resume.is_file():
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint file.")
-        model = PPO.load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
+        model = algorithm(sb3_rollouts).load(
+            resume, env=vec_env, device="cpu", tensorboard_log=tb_dir
+        )
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
     else:
-        model = build_model(hp, vec_env, config, tb_dir)
+        model = build_model(hp, vec_env, config, tb_dir, sb3_rollouts)
     already = model.num_timesteps
     remaining = max(0, hp.total_timesteps - already)
 
@@ -177,6 +194,7 @@ def train(
         if evaluator.best_success >= 0
         else None,
         "held_out_episodes": hp.eval_episodes,
+        "rollouts": "sb3" if sb3_rollouts else "encoded",
         "torch_version": torch.__version__,
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -203,6 +221,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    parser.add_argument(
+        "--sb3-rollouts",
+        action="store_true",
+        help="collect rollouts with SB3's own loop (slower, same math; for comparisons)",
+    )
     return parser
 
 
@@ -225,7 +248,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     command = "python -m train.ppo " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     _, summary = train(
-        hp, args.out, resume=args.resume, progress_bar=not args.no_progress_bar, command=command
+        hp,
+        args.out,
+        resume=args.resume,
+        progress_bar=not args.no_progress_bar,
+        command=command,
+        sb3_rollouts=args.sb3_rollouts,
     )
     print(json.dumps(summary, indent=2))
     return 0

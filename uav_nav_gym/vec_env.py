@@ -19,11 +19,17 @@ curriculum's ``set_density`` through ``env_method``) work as usual.
 
 Episode statistics (``info["episode"]``) come from SB3's ``VecMonitor`` on top, not from
 a ``Monitor`` around each env (whose ``step`` would never run).
+
+For a rollout collector that reads the arrays at once (``train.rollout.EncodedPPO``),
+:meth:`BatchedVecEnv.lean_steps` skips the two per-step costs such a reader does not
+need: the copy of the observation batch and the info dicts of envs whose episode goes on
+(about a quarter of a step's time). The transitions are the same.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import contextlib
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -115,6 +121,27 @@ class BatchedVecEnv(DummyVecEnv):
         self._tau = np.full(n, config.vehicle.attitude_time_constant)
         self._commands = np.zeros((n, substeps, 4))
         self._wind = np.zeros((n, substeps, 3))
+        self._lean = False
+
+    @contextlib.contextmanager
+    def lean_steps(self) -> Iterator[None]:
+        """Within the block, ``step`` skips what only a reader of every info needs.
+
+        Two differences from a normal step, nothing else (same observations, rewards,
+        dones; a finished env's info has every key, ``terminal_observation`` included):
+
+        - the observation returned is this env's own buffer (``buf_obs``), not a copy:
+          the next step overwrites it, so read (or copy) it before stepping again;
+        - an env whose episode goes on gets an empty info dict.
+
+        Meant for a collector that encodes the batch right away and reads infos only at
+        episode ends (as SB3's PPO and ``VecMonitor`` do); nests, and restores on exit.
+        """
+        previous, self._lean = self._lean, True
+        try:
+            yield
+        finally:
+            self._lean = previous
 
     def get_images(self) -> list[np.ndarray | None]:
         """Not supported: the sub-envs never step, so their renderers would show stale
@@ -199,20 +226,26 @@ class BatchedVecEnv(DummyVecEnv):
             reward = reward + values
         self.buf_rews[:] = reward
         self.buf_dones[:] = terminated | truncated
-        scalars = {
-            "time": (self._steps * config.control_period).tolist(),
-            "thrust": thrust.tolist(),
-            "clearance": physics.end_clearance.tolist(),
-            "min_clearance_step": physics.swept.tolist(),
-            "goal_distance": goal_distance.tolist(),
-            "collision": collision.tolist(),
-            "out_of_bounds": out_of_bounds.tolist(),
-            "is_success": success.tolist(),
+        columns = {
+            "time": self._steps * config.control_period,
+            "thrust": thrust,
+            "clearance": physics.end_clearance,
+            "min_clearance_step": physics.swept,
+            "goal_distance": goal_distance,
+            "collision": collision,
+            "out_of_bounds": out_of_bounds,
+            "is_success": success,
         }
-        wind = physics.wind[:, -1]
-        scalars.update((f"reward_{name}", values.tolist()) for name, values in terms.items())
-        self._write_infos(physics, scalars, truncated, wind)
+        columns.update((f"reward_{name}", values) for name, values in terms.items())
+        if self._lean:
+            rows = np.flatnonzero(self.buf_dones).tolist()
+            self.buf_infos = [{} for _ in range(self.num_envs)]
+        else:
+            rows = range(self.num_envs)
+        self._write_infos(physics, columns, truncated, physics.wind[:, -1], rows)
         self._reset_finished()
+        if self._lean:
+            return self.buf_obs, np.copy(self.buf_rews), np.copy(self.buf_dones), list(self.buf_infos)
         return (
             self._obs_from_buf(),
             np.copy(self.buf_rews),
@@ -322,13 +355,19 @@ class BatchedVecEnv(DummyVecEnv):
     def _write_infos(
         self,
         physics: _Physics,
-        scalars: dict[str, list[Any]],
+        columns: dict[str, np.ndarray],
         truncated: np.ndarray,
         wind: np.ndarray,
+        rows: Sequence[int],
     ) -> None:
-        """The per-env info dicts, with the single env's keys (plus SB3's truncation flag)."""
+        """The info dicts of envs ``rows``, with the single env's keys (plus SB3's
+        truncation flag); ``columns`` are the (B,) scalar entries."""
         states = physics.states
-        for index in range(self.num_envs):
+        # Python scalars as the single env has them; one tolist per column is the fast
+        # way for the whole batch, .item() for a few rows.
+        every = len(rows) == self.num_envs
+        scalars = {key: values.tolist() if every else values for key, values in columns.items()}
+        for index in rows:
             info: dict[str, Any] = {
                 "position": states[index, dynamics.POSITION_SLICE],
                 "velocity": states[index, dynamics.VELOCITY_SLICE],
@@ -338,7 +377,7 @@ class BatchedVecEnv(DummyVecEnv):
                 "attitude": physics.quaternion[index],
             }
             for key, values in scalars.items():
-                info[key] = values[index]
+                info[key] = values[index] if every else values[index].item()
             info["wind"] = wind[index].copy()
             info["TimeLimit.truncated"] = bool(truncated[index])
             self.buf_infos[index] = info
