@@ -62,7 +62,9 @@ class EncodedPPO(PPO):
                     "one it cannot collect from lean; call learn(reset_num_timesteps=True)."
                 )
             return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
-        assert isinstance(batched, BatchedVecEnv) and isinstance(rollout_buffer, EncodedRolloutBuffer)
+        assert isinstance(batched, BatchedVecEnv) and isinstance(
+            rollout_buffer, EncodedRolloutBuffer
+        )
         with batched.lean_steps():
             return self._collect_encoded(env, callback, rollout_buffer, n_rollout_steps)
 

@@ -245,7 +245,12 @@ class BatchedVecEnv(DummyVecEnv):
         self._write_infos(physics, columns, truncated, physics.wind[:, -1], rows)
         self._reset_finished()
         if self._lean:
-            return self.buf_obs, np.copy(self.buf_rews), np.copy(self.buf_dones), list(self.buf_infos)
+            return (
+                self.buf_obs,
+                np.copy(self.buf_rews),
+                np.copy(self.buf_dones),
+                list(self.buf_infos),
+            )
         return (
             self._obs_from_buf(),
             np.copy(self.buf_rews),

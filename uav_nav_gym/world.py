@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy import ndimage
 
 from uav_nav_gym.config import EnvConfig
 
@@ -262,8 +261,9 @@ def path_exists(trees: np.ndarray, start: np.ndarray, goal: np.ndarray, config: 
     segments between 8-connected free cell centres keep ``PATH_MARGIN`` from every trunk
     (the last term covers diagonal steps that cut a blocked cell's corner). Cells closer
     than the same inflation to the flight volume's sides are blocked as well. A route
-    exists when start and goal cells share a connected component
-    (:func:`scipy.ndimage.label`, 8-connectivity).
+    exists when start and goal cells share a connected component (8-connectivity; a
+    compiled flood fill from the start cell, :func:`_connected`, which answers as
+    ``scipy.ndimage.label`` would at a fraction of its cost: ``tests/test_world.py``).
 
     Args:
         trees: (N, 4) ``[x, y, radius, height]`` world frame [m].
@@ -300,34 +300,157 @@ def path_exists(trees: np.ndarray, start: np.ndarray, goal: np.ndarray, config: 
         return False
     if not (free[start_cell] and free[goal_cell]):
         return False
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
-    return bool(labels[start_cell] == labels[goal_cell])
+    return bool(_connected(free, start_cell[0], start_cell[1], goal_cell[0], goal_cell[1]))
+
+
+@numba.njit(cache=True)
+def _root(parent: np.ndarray, run: int) -> int:
+    """Union-find root of ``run``, halving the path on the way."""
+    while parent[run] != run:
+        parent[run] = parent[parent[run]]
+        run = parent[run]
+    return run
+
+
+@numba.njit(cache=True)
+def _connected(free: np.ndarray, si: int, sj: int, gi: int, gj: int) -> bool:
+    """Whether free cells (si, sj) and (gi, gj) of the (nx, ny) grid ``free`` are joined
+    by a chain of free cells, each one of the previous one's 8 neighbours.
+
+    Works on runs (maximal stretches of free cells along a row ``i``), not cells: two
+    runs of neighbouring rows touch under 8-connectivity when their column ranges
+    overlap or meet at a corner; a union-find over the runs then answers the question
+    in time linear in the cells scanned, with a few thousand unions instead of a flood
+    fill's visit of every cell.
+    """
+    nx, ny = free.shape
+    if not (free[si, sj] and free[gi, gj]):
+        return False
+    most = nx * ((ny + 1) // 2)
+    first = np.empty(most, dtype=np.int64)  # run r spans columns first[r]..last[r]
+    last = np.empty(most, dtype=np.int64)
+    row_start = np.empty(nx + 1, dtype=np.int64)  # runs of row i: row_start[i]..[i+1]-1
+    count = 0
+    start_run = goal_run = -1
+    for i in range(nx):
+        row_start[i] = count
+        j = 0
+        while j < ny:
+            if not free[i, j]:
+                j += 1
+                continue
+            begin = j
+            while j < ny and free[i, j]:
+                j += 1
+            first[count], last[count] = begin, j - 1
+            if i == si and begin <= sj < j:
+                start_run = count
+            if i == gi and begin <= gj < j:
+                goal_run = count
+            count += 1
+    row_start[nx] = count
+    parent = np.arange(count)
+    for i in range(1, nx):
+        a, a_end = row_start[i - 1], row_start[i]
+        b, b_end = row_start[i], row_start[i + 1]
+        while a < a_end and b < b_end:
+            if first[b] <= last[a] + 1 and first[a] <= last[b] + 1:
+                ra, rb = _root(parent, a), _root(parent, b)
+                if ra != rb:
+                    parent[ra] = rb
+            # Step past the run that ends first: it cannot touch the other row's next run.
+            if last[a] < last[b]:
+                a += 1
+            else:
+                b += 1
+    return _root(parent, start_run) == _root(parent, goal_run)
+    # A blocked border of one cell spares the bounds checks; cells are flat indices.
+    width = ny + 2
+    open_ = np.zeros((nx + 2) * width, dtype=np.uint8)
+    for i in range(nx):
+        for j in range(ny):
+            if free[i, j]:
+                open_[(i + 1) * width + j + 1] = 1
+    steps = np.array(
+        [-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1], dtype=np.int64
+    )
+    goal = (gi + 1) * width + gj + 1
+    stack = np.empty(nx * ny, dtype=np.int64)
+    stack[0] = (si + 1) * width + sj + 1
+    open_[stack[0]] = 0  # visited cells are closed
+    top = 1
+    while top > 0:
+        top -= 1
+        cell = stack[top]
+        if cell == goal:
+            return True
+        for k in range(8):
+            neighbour = cell + steps[k]
+            if open_[neighbour]:
+                open_[neighbour] = 0
+                stack[top] = neighbour
+                top += 1
+    return False
+    seen = np.zeros((nx, ny), dtype=np.bool_)
+    stack = np.empty(nx * ny, dtype=np.int64)
+    seen[si, sj] = True
+    stack[0] = si * ny + sj
+    top = 1
+    while top > 0:
+        top -= 1
+        i, j = divmod(stack[top], ny)
+        if i == gi and j == gj:
+            return True
+        for a in range(max(i - 1, 0), min(i + 2, nx)):
+            for b in range(max(j - 1, 0), min(j + 2, ny)):
+                if free[a, b] and not seen[a, b]:
+                    seen[a, b] = True
+                    stack[top] = a * ny + b
+                    top += 1
+    return False
 
 
 def _stamp_disks(
     free: np.ndarray, centres: np.ndarray, radii: np.ndarray, x_low: float, y_low: float, h: float
 ) -> None:
-    """Mark cells whose centre lies within ``radii[i]`` of ``centres[i]`` as not free.
-
-    Vectorised over all disks with one (N, k, k) stencil of the largest disk's bounding
-    box, instead of a Python loop per disk.
-    """
-    nx, ny = free.shape
+    """Mark cells whose centre lies within ``radii[i]`` of ``centres[i]`` as not free
+    (each disk tested on the cells of its bounding box, compiled)."""
     k = math.ceil(2 * radii.max() / h) + 2
-    # Lower-left cell of each disk's stencil.
-    i0 = np.floor((centres[:, 0] - radii - x_low) / h).astype(np.int64)
-    j0 = np.floor((centres[:, 1] - radii - y_low) / h).astype(np.int64)
-    offsets = np.arange(k)
-    ii = i0[:, None] + offsets[None, :]  # (N, k)
-    jj = j0[:, None] + offsets[None, :]
-    dx = x_low + (ii + 0.5) * h - centres[:, 0:1]  # (N, k)
-    dy = y_low + (jj + 0.5) * h - centres[:, 1:2]
-    inside = dx[:, :, None] ** 2 + dy[:, None, :] ** 2 <= (radii**2)[:, None, None]
-    valid_i = (ii >= 0) & (ii < nx)
-    valid_j = (jj >= 0) & (jj < ny)
-    mask = inside & valid_i[:, :, None] & valid_j[:, None, :]
-    n_idx, a_idx, b_idx = np.nonzero(mask)
-    free[ii[n_idx, a_idx], jj[n_idx, b_idx]] = False
+    _stamp_kernel(
+        free,
+        np.ascontiguousarray(centres[:, 0]),
+        np.ascontiguousarray(centres[:, 1]),
+        np.ascontiguousarray(radii),
+        float(x_low),
+        float(y_low),
+        float(h),
+        k,
+    )
+
+
+@numba.njit(cache=True)
+def _stamp_kernel(
+    free: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    radii: np.ndarray,
+    x_low: float,
+    y_low: float,
+    h: float,
+    k: int,
+) -> None:
+    """:func:`_stamp_disks` on a k x k box of cells from each disk's lower-left cell."""
+    nx, ny = free.shape
+    for n in range(radii.shape[0]):
+        r = radii[n]
+        i0 = math.floor((cx[n] - r - x_low) / h)
+        j0 = math.floor((cy[n] - r - y_low) / h)
+        for i in range(max(i0, 0), min(i0 + k, nx)):
+            dx = x_low + (i + 0.5) * h - cx[n]
+            for j in range(max(j0, 0), min(j0 + k, ny)):
+                dy = y_low + (j + 0.5) * h - cy[n]
+                if dx * dx + dy * dy <= r * r:
+                    free[i, j] = False
 
 
 def _cell_of(
