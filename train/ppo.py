@@ -42,9 +42,9 @@ from planners.ppo.features import GROUND_MARGIN, LidarActorCriticPolicy, LidarGo
 from train.buffers import EncodedRolloutBuffer
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
-from train.rollout import EncodedPPO
 from train.evaluation import held_out_seeds
 from train.hyperparameters import PRESET_NAMES, VEC_ENV_KINDS, PpoHyperparameters, preset
+from train.rollout import EncodedPPO
 from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.config import preset as env_preset
 
