@@ -77,11 +77,16 @@ def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
     }
 
 
-def algorithm(sb3_rollouts: bool = False) -> type[PPO]:
+# Adam's fused CPU kernel: the same update as the per-tensor loop SB3 gets by default,
+# in one pass per tensor (about a tenth of the PPO update's time).
+FAST_OPTIMIZER_KWARGS: dict[str, Any] = {"fused": True}
+
+
+def algorithm(legacy: bool = False) -> type[PPO]:
     """The PPO class trained: :class:`train.rollout.EncodedPPO` (lean rollouts, same
-    math), or with ``sb3_rollouts`` SB3's own ``PPO`` (its ``collect_rollouts``; the
-    pipeline before the lean one, kept for ``benchmarks/bench_training.py`` and tests)."""
-    return PPO if sb3_rollouts else EncodedPPO
+    math), or with ``legacy`` SB3's own ``PPO`` (the pipeline before issue 13, kept
+    runnable for ``benchmarks/bench_training.py``: ``--legacy-pipeline``)."""
+    return PPO if legacy else EncodedPPO
 
 
 def build_model(
@@ -89,13 +94,18 @@ def build_model(
     env: Any,
     config: EnvConfig,
     tensorboard: str | None,
-    sb3_rollouts: bool = False,
+    legacy: bool = False,
 ) -> PPO:
-    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU); ``sb3_rollouts``:
-    see :func:`algorithm`."""
+    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU).
+
+    ``legacy``: the pipeline before issue 13 (SB3's ``PPO`` and its default per-tensor
+    Adam loop) instead of :class:`train.rollout.EncodedPPO` with the fused Adam kernel
+    (``FAST_OPTIMIZER_KWARGS``); same hyperparameters, same math."""
     architecture = policy_kwargs(hp, config)
+    if not legacy:
+        architecture["optimizer_kwargs"] = dict(FAST_OPTIMIZER_KWARGS)
     extractor = architecture["features_extractor_kwargs"]
-    return algorithm(sb3_rollouts)(
+    return algorithm(legacy)(
         LidarActorCriticPolicy,
         env,
         rollout_buffer_class=EncodedRolloutBuffer,
@@ -129,7 +139,7 @@ def train(
     base_config: EnvConfig | None = None,
     tensorboard: bool = True,
     command: str | None = None,
-    sb3_rollouts: bool = False,
+    legacy: bool = False,
 ) -> tuple[PPO, dict[str, Any]]:
     """Train (or resume) a run; returns the trained model (still in memory, its envs
     closed) and the summary also written to ``out_dir/summary.json``.
@@ -139,7 +149,7 @@ def train(
             applied (default preset); held-out evaluation flies it with the default reward.
         resume: a checkpoint ``.zip``; training continues up to ``hp.total_timesteps``
             total steps, counting the checkpoint's.
-        sb3_rollouts: collect with SB3's ``collect_rollouts`` (see :func:`algorithm`).
+        legacy: train with the pipeline before issue 13 (see :func:`build_model`).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(hp.torch_threads)
@@ -151,12 +161,10 @@ def train(
     if resume is not None:
         if not resume.is_file():
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint file.")
-        model = algorithm(sb3_rollouts).load(
-            resume, env=vec_env, device="cpu", tensorboard_log=tb_dir
-        )
+        model = algorithm(legacy).load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
     else:
-        model = build_model(hp, vec_env, config, tb_dir, sb3_rollouts)
+        model = build_model(hp, vec_env, config, tb_dir, legacy)
     already = model.num_timesteps
     remaining = max(0, hp.total_timesteps - already)
 
@@ -194,7 +202,7 @@ def train(
         if evaluator.best_success >= 0
         else None,
         "held_out_episodes": hp.eval_episodes,
-        "rollouts": "sb3" if sb3_rollouts else "encoded",
+        "pipeline": "legacy" if legacy else "encoded",
         "torch_version": torch.__version__,
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -222,9 +230,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     parser.add_argument(
-        "--sb3-rollouts",
+        "--legacy-pipeline",
         action="store_true",
-        help="collect rollouts with SB3's own loop (slower, same math; for comparisons)",
+        help="SB3's own rollout loop and Adam (slower, same math; for comparisons)",
     )
     return parser
 
@@ -253,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         resume=args.resume,
         progress_bar=not args.no_progress_bar,
         command=command,
-        sb3_rollouts=args.sb3_rollouts,
+        legacy=args.legacy_pipeline,
     )
     print(json.dumps(summary, indent=2))
     return 0

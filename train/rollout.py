@@ -21,7 +21,8 @@ for bit (``tests/test_rollout.py``). With any other vec env or buffer it falls b
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 import torch
@@ -29,18 +30,41 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
+from torch.distributions import Distribution
 
 from train.buffers import EncodedRolloutBuffer
 from uav_nav_gym.vec_env import BatchedVecEnv
 
 
+@contextlib.contextmanager
+def unchecked_distributions() -> Iterator[None]:
+    """Within the block, torch distributions skip their argument checks.
+
+    The checks (finite means, positive scales, samples in the support) are about a fifth
+    of the policy's forward pass at a 64-env batch and change no number; a NaN policy
+    still fails loudly, at the env's action validation.
+    """
+    previous = Distribution._validate_args
+    Distribution.set_default_validate_args(False)
+    try:
+        yield
+    finally:
+        Distribution.set_default_validate_args(previous)
+
+
 class EncodedPPO(PPO):
-    """SB3's ``PPO`` with the lean rollout collection of the module docstring.
+    """SB3's ``PPO`` with the lean rollout collection of the module docstring, and torch
+    distributions' argument checks off during collection and update
+    (:func:`unchecked_distributions`).
 
     Saved files are ordinary SB3 PPO files (``PPO.load`` reads them; so does
     ``EncodedPPO.load``). Between rollouts ``_last_obs`` holds the (B, D) encoding of the
     current observations instead of the raw ``Dict`` batch.
     """
+
+    def train(self) -> None:
+        with unchecked_distributions():
+            super().train()
 
     def collect_rollouts(
         self,
@@ -65,7 +89,7 @@ class EncodedPPO(PPO):
         assert isinstance(batched, BatchedVecEnv) and isinstance(
             rollout_buffer, EncodedRolloutBuffer
         )
-        with batched.lean_steps():
+        with batched.lean_steps(), unchecked_distributions():
             return self._collect_encoded(env, callback, rollout_buffer, n_rollout_steps)
 
     def _values(self, encoded: np.ndarray) -> torch.Tensor:
