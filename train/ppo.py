@@ -10,7 +10,9 @@ on the env's raw ``Dict`` observation (policy class
 :class:`planners.ppo.features.LidarActorCriticPolicy`; during training the rollout buffer
 :class:`train.buffers.EncodedRolloutBuffer` keeps each sample's parameter-free encoding
 instead of its point cloud), stepping ``num_envs`` envs in one compiled call
-(:class:`uav_nav_gym.vec_env.BatchedVecEnv`), with the training reward of
+(:class:`uav_nav_gym.vec_env.BatchedVecEnv`) and collecting rollouts on the encodings
+(:class:`train.rollout.EncodedPPO`: each observation encoded once, infos only at episode
+ends; ``--legacy-pipeline`` runs SB3's own loop, same math), with the training reward of
 :func:`train.envs.training_config` and a tree-density curriculum; held-out evaluations fly
 the *default* env (``preset="default"``, default reward) on seeds from ``EVAL_SEED_OFFSET``.
 
