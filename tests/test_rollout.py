@@ -13,7 +13,7 @@ from stable_baselines3 import PPO
 import train.ppo
 from train.envs import DensityCurriculum
 from train.hyperparameters import preset
-from train.rollout import EncodedPPO
+from train.rollout import EncodedPPO, use_fused_adam
 from uav_nav_gym.config import preset as env_preset
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.vec_env import BatchedVecEnv
@@ -23,16 +23,25 @@ from uav_nav_gym.vec_env import BatchedVecEnv
 SHORT = dataclasses.replace(env_preset("default"), time_limit=3.0)
 
 
+class _Sb3Collection(PPO):
+    """SB3's PPO (its own collect_rollouts) with EncodedPPO's fused Adam."""
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        use_fused_adam(self)
+
+
 def test_encoded_collection_trains_exactly_as_sb3s_collection(tmp_path, monkeypatch):
     hp = preset("smoke").replace(total_timesteps=3_072, seed=5)
     runs = {}
     for name in ("encoded", "sb3"):
-        if name == "sb3":  # the same run with SB3's PPO class (same optimizer settings)
-            monkeypatch.setattr(train.ppo, "EncodedPPO", PPO)
+        if name == "sb3":  # the same run with SB3's PPO class (and the same optimizer)
+            monkeypatch.setattr(train.ppo, "EncodedPPO", _Sb3Collection)
         model, _ = train.ppo.train(
             hp, tmp_path / name, progress_bar=False, tensorboard=False, base_config=SHORT
         )
         assert isinstance(model, EncodedPPO) == (name == "encoded")
+        assert model.policy.optimizer.param_groups[0]["fused"]
         runs[name] = model
     encoded, sb3 = runs["encoded"], runs["sb3"]
     lengths = [int(info["l"]) for info in sb3.ep_info_buffer]

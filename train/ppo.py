@@ -79,11 +79,6 @@ def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
     }
 
 
-# Adam's fused CPU kernel: the same update as the per-tensor loop SB3 gets by default,
-# in one pass per tensor (about a tenth of the PPO update's time).
-FAST_OPTIMIZER_KWARGS: dict[str, Any] = {"fused": True}
-
-
 def algorithm(legacy: bool = False) -> type[PPO]:
     """The PPO class trained: :class:`train.rollout.EncodedPPO` (lean rollouts, same
     math), or with ``legacy`` SB3's own ``PPO`` (the pipeline before issue 13, kept
@@ -101,11 +96,9 @@ def build_model(
     """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU).
 
     ``legacy``: the pipeline before issue 13 (SB3's ``PPO`` and its default per-tensor
-    Adam loop) instead of :class:`train.rollout.EncodedPPO` with the fused Adam kernel
-    (``FAST_OPTIMIZER_KWARGS``); same hyperparameters, same math."""
+    Adam loop) instead of :class:`train.rollout.EncodedPPO` (lean rollouts, fused Adam);
+    same hyperparameters, same math."""
     architecture = policy_kwargs(hp, config)
-    if not legacy:
-        architecture["optimizer_kwargs"] = dict(FAST_OPTIMIZER_KWARGS)
     extractor = architecture["features_extractor_kwargs"]
     return algorithm(legacy)(
         LidarActorCriticPolicy,

@@ -52,15 +52,42 @@ def unchecked_distributions() -> Iterator[None]:
         Distribution.set_default_validate_args(previous)
 
 
+def use_fused_adam(model: PPO) -> None:
+    """Rebuild ``model``'s Adam (same class, settings and learning rate) on torch's fused
+    CPU kernel: the same update as the per-tensor loop SB3 gets by default, in one pass
+    per tensor (less than a tenth of the PPO update's time). Left as it is when the
+    optimizer is not Adam or this torch has no fused CPU Adam (before 2.4).
+
+    Set on the live model only, not in its ``policy_kwargs``, so a saved model still
+    loads on any torch the project supports.
+    """
+    policy = model.policy
+    if policy.optimizer_class is not torch.optim.Adam:
+        return
+    kwargs = {**policy.optimizer_kwargs, "fused": True}
+    try:
+        policy.optimizer = torch.optim.Adam(
+            policy.parameters(),
+            lr=model.lr_schedule(1),  # type: ignore[arg-type]
+            **kwargs,
+        )
+    except (RuntimeError, TypeError, ValueError):  # no fused CPU kernel in this torch
+        return
+
+
 class EncodedPPO(PPO):
-    """SB3's ``PPO`` with the lean rollout collection of the module docstring, and torch
-    distributions' argument checks off during collection and update
-    (:func:`unchecked_distributions`).
+    """SB3's ``PPO`` with the lean rollout collection of the module docstring, Adam's
+    fused kernel (:func:`use_fused_adam`) and torch distributions' argument checks off
+    during collection and update (:func:`unchecked_distributions`).
 
     Saved files are ordinary SB3 PPO files (``PPO.load`` reads them; so does
     ``EncodedPPO.load``). Between rollouts ``_last_obs`` holds the (B, D) encoding of the
     current observations instead of the raw ``Dict`` batch.
     """
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        use_fused_adam(self)
 
     def train(self) -> None:
         with unchecked_distributions():
