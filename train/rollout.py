@@ -14,9 +14,9 @@ and only finished envs get info dicts (what SB3 reads: ``episode``, ``is_success
 
 Same math: the policy sees the same encodings, draws its actions in the same order from
 the same generator, and the truncation bootstrap evaluates each truncated env's terminal
-observation on its own as SB3 does, so a run gives the parameters of SB3's collection bit
-for bit (``tests/test_rollout.py``). With any other vec env or buffer it falls back to SB3's
-``collect_rollouts``.
+observation on its own as SB3 does, so with the same optimizer a run gives the parameters
+of SB3's collection bit for bit (``tests/test_rollout.py``). With any other vec env or
+buffer it falls back to SB3's ``collect_rollouts``.
 """
 
 from __future__ import annotations
@@ -54,8 +54,8 @@ def unchecked_distributions() -> Iterator[None]:
 
 def use_fused_adam(model: PPO) -> None:
     """Rebuild ``model``'s Adam (same class, settings and learning rate) on torch's fused
-    CPU kernel: the same update as the per-tensor loop SB3 gets by default, in one pass
-    per tensor (less than a tenth of the PPO update's time). Left as it is when the
+    CPU kernel: the Adam update of the per-tensor loop SB3 gets by default (equal up to
+    float rounding), in one pass per tensor (saves under a tenth of the update's time). Left as it is when the
     optimizer is not Adam or this torch has no fused CPU Adam (before 2.4).
 
     Set on the live model only, not in its ``policy_kwargs``, so a saved model still
