@@ -139,9 +139,13 @@ def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:
         "hyperparameters": summary["hyperparameters"],
         "training_env": (
             "UAVForest-v0 default preset with RewardConfig(collision=reward_collision, "
-            "success=reward_success) (both 10 = the defaults) and a tree-density curriculum "
-            "from density_start to density_end over the first curriculum_fraction of training"
+            "success=reward_success, speed=reward_speed) (10, 10 and 2 = the defaults), "
+            "commanded speeds drawn uniformly from target_speed_low..target_speed_high per "
+            "episode, and a tree-density curriculum from density_start to density_end over "
+            "the first curriculum_fraction of training"
         ),
+        # The behaviour-cloning warm start the PPO started from, if any (train.imitation).
+        "warm_start": summary.get("warm_start"),
         # How the checkpoint was picked (python -m train.select_checkpoint), on seeds
         # disjoint from both the training and the test seeds.
         "validation": selection,
