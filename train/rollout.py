@@ -55,8 +55,9 @@ def unchecked_distributions() -> Iterator[None]:
 def use_fused_adam(model: PPO) -> None:
     """Rebuild ``model``'s Adam (same class, settings and learning rate) on torch's fused
     CPU kernel: the Adam update of the per-tensor loop SB3 gets by default (equal up to
-    float rounding), in one pass per tensor (saves under a tenth of the update's time). Left as it is when the
-    optimizer is not Adam or this torch has no fused CPU Adam (before 2.4).
+    float rounding), in one pass per tensor (saves under a tenth of the update's time).
+    Left as it is when the optimizer is not Adam or this torch has no fused CPU Adam
+    (before 2.4).
 
     Set on the live model only, not in its ``policy_kwargs``, so a saved model still
     loads on any torch the project supports.
