@@ -10,7 +10,9 @@ on the env's raw ``Dict`` observation (policy class
 :class:`planners.ppo.features.LidarActorCriticPolicy`; during training the rollout buffer
 :class:`train.buffers.EncodedRolloutBuffer` keeps each sample's parameter-free encoding
 instead of its point cloud), stepping ``num_envs`` envs in one compiled call
-(:class:`uav_nav_gym.vec_env.BatchedVecEnv`), with the training reward of
+(:class:`uav_nav_gym.vec_env.BatchedVecEnv`) and collecting rollouts on the encodings
+(:class:`train.rollout.EncodedPPO`: each observation encoded once, infos only at episode
+ends; ``--legacy-pipeline`` runs SB3's own loop, same math), with the training reward of
 :func:`train.envs.training_config` and a tree-density curriculum; held-out evaluations fly
 the *default* env (``preset="default"``, default reward) on seeds from ``EVAL_SEED_OFFSET``.
 
@@ -44,6 +46,7 @@ from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
 from train.evaluation import held_out_seeds
 from train.hyperparameters import PRESET_NAMES, VEC_ENV_KINDS, PpoHyperparameters, preset
+from train.rollout import EncodedPPO
 from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.config import preset as env_preset
 
@@ -76,13 +79,28 @@ def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
     }
 
 
+def algorithm(legacy: bool = False) -> type[PPO]:
+    """The PPO class trained: :class:`train.rollout.EncodedPPO` (lean rollouts, same
+    math), or with ``legacy`` SB3's own ``PPO`` (the pipeline before issue 13, kept
+    runnable for ``benchmarks/bench_training.py``: ``--legacy-pipeline``)."""
+    return PPO if legacy else EncodedPPO
+
+
 def build_model(
-    hp: PpoHyperparameters, env: Any, config: EnvConfig, tensorboard: str | None
+    hp: PpoHyperparameters,
+    env: Any,
+    config: EnvConfig,
+    tensorboard: str | None,
+    legacy: bool = False,
 ) -> PPO:
-    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU)."""
+    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU).
+
+    ``legacy``: the pipeline before issue 13 (SB3's ``PPO`` and its default per-tensor
+    Adam loop) instead of :class:`train.rollout.EncodedPPO` (lean rollouts, fused Adam);
+    same hyperparameters, same math."""
     architecture = policy_kwargs(hp, config)
     extractor = architecture["features_extractor_kwargs"]
-    return PPO(
+    return algorithm(legacy)(
         LidarActorCriticPolicy,
         env,
         rollout_buffer_class=EncodedRolloutBuffer,
@@ -116,6 +134,7 @@ def train(
     base_config: EnvConfig | None = None,
     tensorboard: bool = True,
     command: str | None = None,
+    legacy: bool = False,
     init: Path | None = None,
 ) -> tuple[PPO, dict[str, Any]]:
     """Train (or resume) a run; returns the trained model (still in memory, its envs
@@ -126,6 +145,7 @@ def train(
             applied (default preset); held-out evaluation flies it with the default reward.
         resume: a checkpoint ``.zip``; training continues up to ``hp.total_timesteps``
             total steps, counting the checkpoint's.
+        legacy: train with the pipeline before issue 13 (see :func:`build_model`).
         init: a model ``.zip`` of the same preset (``python -m train.imitation``) whose
             policy parameters the fresh PPO starts from (a warm start; not with ``resume``).
     """
@@ -141,10 +161,10 @@ def train(
     if resume is not None:
         if not resume.is_file():
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint file.")
-        model = PPO.load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
+        model = algorithm(legacy).load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
     else:
-        model = build_model(hp, vec_env, config, tb_dir)
+        model = build_model(hp, vec_env, config, tb_dir, legacy)
         if init is not None:
             from train.imitation import load_warm_start  # the loading logic lives there
 
@@ -187,6 +207,7 @@ def train(
         if evaluator.best_success >= 0
         else None,
         "held_out_episodes": hp.eval_episodes,
+        "pipeline": "legacy" if legacy else "encoded",
         "torch_version": torch.__version__,
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -214,6 +235,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
     parser.add_argument("--init", type=Path, help="cloned model .zip to warm-start from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    parser.add_argument(
+        "--legacy-pipeline",
+        action="store_true",
+        help="SB3's own rollout loop and Adam (slower, same math; for comparisons)",
+    )
     return parser
 
 
@@ -241,6 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         resume=args.resume,
         progress_bar=not args.no_progress_bar,
         command=command,
+        legacy=args.legacy_pipeline,
         init=args.init,
     )
     print(json.dumps(summary, indent=2))
