@@ -1,94 +1,103 @@
-"""Training throughput (env steps/s) of SB3 algorithms x observation forms (prints a table).
+"""Training throughput (env steps/s) of SAC and PPO through rl-zoo3 (prints a table).
 
-Forms, each with the algorithm's SB3 defaults otherwise (PPO: the shipped rl-zoo3 config,
-``uav_nav_gym/zoo/ppo.yml``, without its features extractor for the raw form):
+Every case is built by rl-zoo3's own ``ExperimentManager`` from the shipped config
+(``uav_nav_gym/zoo/{sac,ppo}.yml``) with some keys overridden, and trains with its
+``model.learn``; the timed part follows an untimed warm-up (SAC: ``learning_starts``
+random steps; PPO: one rollout and its update). Cases (``CASES``):
 
-- ``raw``: the env's ``Dict`` observation, ``MultiInputPolicy`` (5,773 inputs flattened);
-- ``compact``: ``CompactObservation``, ``MultiInputPolicy`` (1,455 inputs flattened);
-- ``compact+extractor``: ``CompactObservation`` + ``CompactLidarExtractor``.
+- ``raw``: the env's ``Dict`` observation, ``MultiInputPolicy`` (5,773 inputs flattened),
+  rl-zoo3's ``DummyVecEnv``; SAC with SB3's defaults (1 env, one gradient step per env
+  step), PPO with the shipped hyperparameters (64 envs x 64 steps);
+- ``compact+extractor``: the same with ``CompactObservation`` + ``CompactLidarExtractor``;
+- ``raw+batched``: the raw observation with the shipped config's vector env and schedule
+  (``BatchedSteps``; SAC: 32 envs, one gradient step per 32 env steps);
+- ``shipped``: the shipped config unchanged (compact + extractor + ``BatchedSteps``).
 
-Off-policy algorithms (one env): ``learning_starts`` random steps, then ``--steps`` steps,
-each with one gradient step on a 256-sample batch; the timed part is the latter. PPO: 16
-envs in a ``DummyVecEnv`` as rl-zoo3 runs it, one rollout of 4,096 steps and its update,
-timed after one untimed rollout. The forms of one algorithm run back to back, in rounds.
+Cases of one algorithm run back to back, repeated in ``--rounds`` (interleaved).
 
-Run: .venv/bin/python benchmarks/bench_rl_throughput.py [--algos sac,ppo] [--threads 1,2]
+Run: .venv/bin/python benchmarks/bench_rl_throughput.py [--algos sac,ppo] [--rounds 2]
+     .venv/bin/python benchmarks/bench_rl_throughput.py --memory
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import statistics
+import tempfile
 import time
+from typing import Any
 
 import gymnasium as gym
 import torch
-import yaml
-from stable_baselines3.common.env_util import make_vec_env
 
 import uav_nav_gym  # noqa: F401  (registers the env)
-from uav_nav_gym.extractors import CompactLidarExtractor
 from uav_nav_gym.wrappers import CompactObservation
 from uav_nav_gym.zoo import config_path
 
-FORMS = ("raw", "compact", "compact+extractor")
-OFF_POLICY = ("sac", "td3", "tqc")
+ENV_ID = "UAVForest-v0"
+RAW = {"env_wrapper": None}
+UNBATCHED = {"vec_env_wrapper": None}
+SB3_SAC_SCHEDULE = {"n_envs": 1, "train_freq": 1, "gradient_steps": 1}
+PLAIN_POLICY = {
+    "sac": "dict(net_arch=[256, 256])",
+    "ppo": "dict(log_std_init=-1.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))",
+}
+# Overrides of the shipped config per case (policy_kwargs filled in per algorithm).
+CASES: dict[str, dict[str, dict[str, Any]]] = {
+    "sac": {
+        "raw": {**RAW, **UNBATCHED, **SB3_SAC_SCHEDULE, "policy_kwargs": None},
+        "compact+extractor": {**UNBATCHED, **SB3_SAC_SCHEDULE},
+        "raw+batched": {**RAW, "policy_kwargs": None},
+        "shipped": {},
+    },
+    "ppo": {
+        "raw": {**RAW, **UNBATCHED, "policy_kwargs": None},
+        "compact+extractor": {**UNBATCHED},
+        "raw+batched": {**RAW, "policy_kwargs": None},
+        "shipped": {},
+    },
+}
 
 
-def _algorithm(name: str):
-    from stable_baselines3 import A2C, PPO, SAC, TD3
+def measure(algo: str, case: str, steps: int, threads: int) -> float:
+    """Env steps/s of the timed part of one case (module docstring)."""
+    from rl_zoo3.exp_manager import ExperimentManager
 
-    table = {"ppo": PPO, "a2c": A2C, "sac": SAC, "td3": TD3}
-    if name in ("tqc", "recurrentppo"):
-        from sb3_contrib import TQC, RecurrentPPO
-
-        table.update(tqc=TQC, recurrentppo=RecurrentPPO)
-    return table[name]
-
-
-def _ppo_kwargs(extractor: bool) -> tuple[int, dict]:
-    hyper = dict(yaml.safe_load(config_path("ppo").read_text())["UAVForest-v0"])
-    n_envs = hyper.pop("n_envs")
-    for key in ("env_wrapper", "n_timesteps", "policy", "policy_kwargs"):
-        hyper.pop(key)
-    policy_kwargs = {"log_std_init": -1.0, "net_arch": {"pi": [128, 128], "vf": [128, 128]}}
-    if extractor:
-        policy_kwargs["features_extractor_class"] = CompactLidarExtractor
-    return n_envs, {**hyper, "policy_kwargs": policy_kwargs}
-
-
-def measure(algo: str, form: str, steps: int, threads: int, learning_starts: int) -> float:
-    """Env steps/s of the timed part (module docstring)."""
-    wrapper = CompactObservation if form != "raw" else None
-    extractor = form == "compact+extractor"
-    policy = "MultiInputLstmPolicy" if algo == "recurrentppo" else "MultiInputPolicy"
-    if algo == "ppo":
-        n_envs, kwargs = _ppo_kwargs(extractor)
-    else:
-        n_envs, kwargs = 1, {}
-        if extractor:
-            kwargs["policy_kwargs"] = {
-                "features_extractor_class": CompactLidarExtractor,
-                "features_extractor_kwargs": {"torch_threads": threads},
-            }
-        if algo in OFF_POLICY:
-            kwargs.update(buffer_size=learning_starts + steps + 10, learning_starts=learning_starts)
-    if extractor and algo == "ppo":
-        kwargs["policy_kwargs"]["features_extractor_kwargs"] = {"torch_threads": threads}
+    overrides = dict(CASES[algo][case])
+    if "policy_kwargs" in overrides:
+        overrides["policy_kwargs"] = PLAIN_POLICY[algo]
+    n_envs = overrides.get("n_envs")
+    if algo == "sac":
+        overrides["learning_starts"] = 256 if n_envs == 1 else 2048
+        overrides["buffer_size"] = overrides["learning_starts"] + steps + 4096
     torch.set_num_threads(threads)
-    env = make_vec_env("UAVForest-v0", n_envs=n_envs, seed=0, wrapper_class=wrapper)
-    model = _algorithm(algo)(policy, env, seed=0, device="cpu", **kwargs)
-    if algo in OFF_POLICY:
-        warm, timed = learning_starts, steps
-    elif algo in ("ppo", "recurrentppo", "a2c"):
-        rollout = model.n_steps * n_envs
-        warm, timed = rollout, max(rollout, steps - steps % rollout)
-    model.learn(warm)
-    start = time.perf_counter()
-    model.learn(timed, reset_num_timesteps=False)
-    elapsed = time.perf_counter() - start
-    env.close()
-    return timed / elapsed
+    with tempfile.TemporaryDirectory() as logs, contextlib.redirect_stdout(io.StringIO()):
+        manager = ExperimentManager(
+            argparse.Namespace(),
+            algo,
+            ENV_ID,
+            logs,
+            config=str(config_path(algo)),
+            hyperparams=overrides,
+            eval_freq=-1,
+            seed=0,
+            verbose=0,
+            device="cpu",
+        )
+        model, _ = manager.setup_experiment()
+        if algo == "sac":
+            warm = model.learning_starts
+        else:
+            warm = model.n_steps * model.n_envs
+            steps = max(warm, steps - steps % warm)
+        model.learn(warm)
+        start = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        elapsed = time.perf_counter() - start
+        model.env.close()
+    return steps / elapsed
 
 
 def memory_table() -> None:
@@ -101,7 +110,7 @@ def memory_table() -> None:
         f"{'replay 1M':>11}{'fits 8 GB':>11}"
     )
     for form in ("raw", "compact"):
-        env = gym.make("UAVForest-v0")
+        env = gym.make(ENV_ID)
         if form == "compact":
             env = CompactObservation(env)
         space, actions = env.observation_space, env.action_space
@@ -122,40 +131,45 @@ def memory_table() -> None:
         )
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algos", default="sac,ppo", help="comma separated: sac,ppo")
+    parser.add_argument("--cases", default=",".join(CASES["sac"]), help="comma separated")
+    parser.add_argument("--sac-steps", type=int, default=8192, help="timed SAC env steps")
     parser.add_argument(
-        "--algos",
-        default="sac,ppo",
-        help="comma separated: " + ",".join(("ppo", "a2c", "sac", "td3", "tqc", "recurrentppo")),
+        "--sac-default-steps", type=int, default=64, help="timed steps of 1-env SAC cases"
     )
-    parser.add_argument("--forms", default=",".join(FORMS))
-    parser.add_argument("--steps", type=int, default=200, help="timed steps (off-policy)")
-    parser.add_argument("--learning-starts", type=int, default=256)
+    parser.add_argument("--ppo-steps", type=int, default=16384, help="timed PPO env steps")
     parser.add_argument("--rounds", type=int, default=1)
-    parser.add_argument("--threads", default="1", help="torch thread counts, e.g. 1,2")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--memory", action="store_true", help="only the buffer memory table")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.memory:
         memory_table()
         return
-    algos = args.algos.split(",")
-    forms = args.forms.split(",")
-    threads = [int(t) for t in args.threads.split(",")]
-    results: dict[tuple[str, str, int], list[float]] = {}
+    algos, cases = args.algos.split(","), args.cases.split(",")
+    for algo in algos:
+        for case in cases:
+            if algo not in CASES or case not in CASES[algo]:
+                parser.error(f"unknown {algo} case {case!r}: choose from {list(CASES['sac'])}")
+    results: dict[tuple[str, str], list[float]] = {}
     for _ in range(args.rounds):
         for algo in algos:
-            for count in threads:
-                for form in forms:
-                    steps = args.steps if algo in OFF_POLICY else 4096
-                    fps = measure(algo, form, steps, count, args.learning_starts)
-                    results.setdefault((algo, form, count), []).append(fps)
-                    print(f"  {algo:<13}{form:<20}threads {count}: {fps:8.1f} steps/s", flush=True)
-    print(f"\n{'algorithm':<14}{'observation':<20}{'threads':>8}{'env steps/s':>14}{'vs raw':>8}")
-    for (algo, form, count), values in results.items():
-        raw = results.get((algo, "raw", count))
+            for case in cases:
+                if algo == "ppo":
+                    steps = args.ppo_steps
+                elif CASES[algo][case].get("n_envs") == 1:
+                    steps = args.sac_default_steps
+                else:
+                    steps = args.sac_steps
+                fps = measure(algo, case, steps, args.threads)
+                results.setdefault((algo, case), []).append(fps)
+                print(f"  {algo:<5}{case:<20}{fps:10.1f} env steps/s", flush=True)
+    print(f"\n{'algorithm':<11}{'case':<20}{'env steps/s':>12}{'vs raw':>8}   (median of rounds)")
+    for (algo, case), values in results.items():
+        raw = results.get((algo, "raw"))
         ratio = f"{statistics.median(values) / statistics.median(raw):.1f}x" if raw else "-"
-        print(f"{algo:<14}{form:<20}{count:>8}{statistics.median(values):>14.1f}{ratio:>8}")
+        print(f"{algo:<11}{case:<20}{statistics.median(values):>12.1f}{ratio:>8}")
 
 
 if __name__ == "__main__":

@@ -141,10 +141,17 @@ class CompactLidarExtractor(BaseFeaturesExtractor):
         rings, band-major; (batch, state inputs) scaled state), as the module docstring says.
         """
         ranges = observations["lidar"].reshape(-1, self.channels, self.azimuth_bins)
-        closeness = (1.0 - ranges / self.max_range).clamp(0.0, 1.0)
-        # (batch, bins, channels) -> nearest return per band of rings -> (batch, groups * bins)
-        pooled = nn.functional.adaptive_max_pool1d(closeness.transpose(1, 2), self.ring_groups)
-        lidar = pooled.transpose(1, 2).reshape(ranges.shape[0], -1)
+        batch = ranges.shape[0]
+        # The nearest return per band of rings, pooled on the ranges (closeness falls with
+        # range), so the rest works on groups * bins values instead of channels * bins.
+        if self.channels % self.ring_groups == 0:
+            bands = ranges.reshape(batch, self.ring_groups, -1, self.azimuth_bins)
+            nearest = bands.amin(dim=2)  # (batch, groups, bins)
+        else:  # uneven bands: adaptive pooling's overlapping bands
+            nearest = -nn.functional.adaptive_max_pool1d(
+                -ranges.transpose(1, 2), self.ring_groups
+            ).transpose(1, 2)
+        lidar = (1.0 - nearest.reshape(batch, -1) / self.max_range).clamp(0.0, 1.0)
 
         goal = observations["goal"]
         distance = goal.norm(dim=1, keepdim=True)

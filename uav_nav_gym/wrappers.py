@@ -48,6 +48,7 @@ from uav_nav_gym.config import LidarConfig
 __all__ = [
     "CompactObservation",
     "compact_observation",
+    "compact_observation_batch",
     "observation_bytes",
     "range_image",
     "yaw_frame_state",
@@ -135,6 +136,65 @@ def compact_observation(
     return out
 
 
+def compact_observation_batch(
+    obs: dict[str, np.ndarray], space: spaces.Dict, lidar: LidarConfig
+) -> dict[str, np.ndarray]:
+    """The compact view of ``B`` env observations at once (a vector env's batch).
+
+    Args:
+        obs: the env's keys with a leading batch axis (``points`` (B, N, 3), ``hits``
+            (B, N), ``attitude`` (B, 4), ...), as SB3's ``VecEnv`` returns them.
+        space: the compact observation space (``CompactObservation.observation_space``);
+            its ``lidar`` shape gives the layout, its bounds the clipping.
+        lidar: the lidar geometry.
+
+    Returns:
+        What :class:`CompactObservation` returns for each row, with the batch axis first
+        (the same float32 values up to the last bit of the trigonometry).
+    """
+    points = obs["points"]
+    batch = points.shape[0]
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    ranges = np.sqrt(x * x + y * y + z * z)  # float32, as range_image's einsum
+    ranges = np.where(obs["hits"] > 0.5, np.minimum(ranges, lidar.max_range), lidar.max_range)
+    out = {"lidar": ranges.astype(np.float32, copy=False).reshape(batch, *space["lidar"].shape)}
+    q = obs["attitude"].astype(np.float64)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    offset = obs["goal"].astype(np.float64) - obs["position"]
+    velocity = obs["velocity"].astype(np.float64)
+    state = {
+        "goal": np.stack(
+            [
+                cos * offset[:, 0] + sin * offset[:, 1],
+                -sin * offset[:, 0] + cos * offset[:, 1],
+                offset[:, 2],
+            ],
+            axis=1,
+        ),
+        "velocity": np.stack(
+            [
+                cos * velocity[:, 0] + sin * velocity[:, 1],
+                -sin * velocity[:, 0] + cos * velocity[:, 1],
+                velocity[:, 2],
+            ],
+            axis=1,
+        ),
+        "up": np.stack(
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)], axis=1
+        ),
+        "heading": np.stack([cos, sin], axis=1),
+    }
+    for key, value in state.items():
+        box = space[key]
+        out[key] = np.minimum(np.maximum(value.astype(np.float32), box.low), box.high)
+    for key, value in obs.items():
+        if key not in _CONSUMED or key == "position":
+            out[key] = value
+    return out
+
+
 def observation_bytes(space: spaces.Dict) -> int:
     """Bytes one observation of ``space`` (a ``Dict`` of ``Box``es) occupies in memory."""
     return int(sum(np.prod(box.shape) * np.dtype(box.dtype).itemsize for box in space.values()))
@@ -208,7 +268,8 @@ class CompactObservation(
         """The compact view of one env observation (keys of the module docstring)."""
         out = compact_observation(observation, self.lidar, self.lidar_layout)
         for key in ("goal", "velocity", "up", "heading"):
-            # Rounding (up, heading) or an extreme state could step just outside the Box.
+            # Rounding (up, heading) or an extreme state could step just outside the Box;
+            # minimum/maximum: np.clip's overhead is larger on 3-vectors.
             box = self.observation_space[key]
-            out[key] = np.clip(out[key], box.low, box.high)
+            out[key] = np.minimum(np.maximum(out[key], box.low), box.high)
         return out
