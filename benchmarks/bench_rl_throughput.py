@@ -31,6 +31,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch
+import yaml
 
 import uav_nav_gym  # noqa: F401  (registers the env)
 from uav_nav_gym.wrappers import CompactObservation
@@ -68,6 +69,10 @@ def measure(algo: str, case: str, steps: int, threads: int) -> float:
     overrides = dict(CASES[algo][case])
     if "policy_kwargs" in overrides:
         overrides["policy_kwargs"] = PLAIN_POLICY[algo]
+    elif threads != 1:  # the extractor sets torch's threads (1 by default) when built
+        shipped = yaml.safe_load(config_path(algo).read_text())[ENV_ID]["policy_kwargs"]
+        extra = f", features_extractor_kwargs=dict(torch_threads={threads}))"
+        overrides["policy_kwargs"] = shipped.rstrip()[:-1] + extra
     n_envs = overrides.get("n_envs")
     if algo == "sac":
         overrides["learning_starts"] = 256 if n_envs == 1 else 2048
@@ -141,35 +146,40 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--ppo-steps", type=int, default=16384, help="timed PPO env steps")
     parser.add_argument("--rounds", type=int, default=1)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--threads", default="1", help="torch thread counts, e.g. 1,2")
     parser.add_argument("--memory", action="store_true", help="only the buffer memory table")
     args = parser.parse_args(argv)
     if args.memory:
         memory_table()
         return
     algos, cases = args.algos.split(","), args.cases.split(",")
+    threads = [int(count) for count in args.threads.split(",")]
     for algo in algos:
         for case in cases:
             if algo not in CASES or case not in CASES[algo]:
                 parser.error(f"unknown {algo} case {case!r}: choose from {list(CASES['sac'])}")
-    results: dict[tuple[str, str], list[float]] = {}
+    results: dict[tuple[str, str, int], list[float]] = {}
     for _ in range(args.rounds):
         for algo in algos:
-            for case in cases:
-                if algo == "ppo":
-                    steps = args.ppo_steps
-                elif CASES[algo][case].get("n_envs") == 1:
-                    steps = args.sac_default_steps
-                else:
-                    steps = args.sac_steps
-                fps = measure(algo, case, steps, args.threads)
-                results.setdefault((algo, case), []).append(fps)
-                print(f"  {algo:<5}{case:<20}{fps:10.1f} env steps/s", flush=True)
-    print(f"\n{'algorithm':<11}{'case':<20}{'env steps/s':>12}{'vs raw':>8}   (median of rounds)")
-    for (algo, case), values in results.items():
-        raw = results.get((algo, "raw"))
+            for count in threads:
+                for case in cases:
+                    if algo == "ppo":
+                        steps = args.ppo_steps
+                    elif CASES[algo][case].get("n_envs") == 1:
+                        steps = args.sac_default_steps
+                    else:
+                        steps = args.sac_steps
+                    fps = measure(algo, case, steps, count)
+                    results.setdefault((algo, case, count), []).append(fps)
+                    print(f"  {algo:<5}{case:<20}threads {count}: {fps:10.1f} env steps/s")
+    print(
+        f"\n{'algorithm':<11}{'case':<20}{'threads':>8}{'env steps/s':>12}{'vs raw':>8}"
+        "   (median of rounds)"
+    )
+    for (algo, case, count), values in results.items():
+        raw = results.get((algo, "raw", count))
         ratio = f"{statistics.median(values) / statistics.median(raw):.1f}x" if raw else "-"
-        print(f"{algo:<11}{case:<20}{statistics.median(values):>12.1f}{ratio:>8}")
+        print(f"{algo:<11}{case:<20}{count:>8}{statistics.median(values):>12.1f}{ratio:>8}")
 
 
 if __name__ == "__main__":

@@ -152,3 +152,28 @@ def test_bad_arguments_are_explained():
         CompactObservation(gym.make("UAVForest-v0"), lidar_layout="square")
     with pytest.raises(ValueError, match="CompactObservation wraps UAVForest-v0"):
         CompactObservation(gym.make("CartPole-v1"))
+
+
+@pytest.mark.parametrize("layout", ["flat", "image"])
+def test_the_batch_view_is_the_wrappers_view_of_each_row(layout):
+    """compact_observation_batch against the per-env wrapper (tested above against closed
+    forms), on states of random flight with ends of episodes in them."""
+    from uav_nav_gym.wrappers import compact_observation_batch
+
+    env = CompactObservation(gym.make("UAVForest-v0"), lidar_layout=layout)
+    env.reset(seed=4)
+    env.action_space.seed(4)
+    raws, views = [], []
+    for _ in range(40):
+        view, _r, terminated, truncated, _ = env.step(env.action_space.sample())
+        raws.append(env.unwrapped._last_obs)
+        views.append(view)
+        if terminated or truncated:
+            env.reset()
+    batch = {key: np.stack([raw[key] for raw in raws]) for key in raws[0]}
+    out = compact_observation_batch(batch, env.observation_space, env.lidar)
+    assert out.keys() == env.observation_space.spaces.keys()
+    for key, value in out.items():
+        expected = np.stack([view[key] for view in views])
+        assert value.dtype == expected.dtype and value.shape == expected.shape, key
+        np.testing.assert_allclose(value, expected, rtol=1e-6, atol=1e-6, err_msg=key)

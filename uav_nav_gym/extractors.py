@@ -30,10 +30,10 @@ because the compact view has already done the per-ray work:
 Output: ``(batch, lidar_features + state_features)``.
 
 Threads: the constructor sets ``torch.set_num_threads(torch_threads)`` (1 by default):
-on the loaded 2-core machine PPO with the shipped rl-zoo3 config trained at 220 env
-steps/s with 1 thread against 36 with 2 (``benchmarks/bench_rl_throughput.py --algos ppo
---forms compact+extractor --threads 1,2``): the batches are small and the envs step on
-the same cores. ``torch_threads=None`` leaves torch's setting alone.
+on the loaded 2-core machine the shipped rl-zoo3 PPO config trained at 613 env steps/s
+with 1 thread against 221 with 2 (``benchmarks/bench_rl_throughput.py --algos ppo --cases
+shipped --threads 1,2 --ppo-steps 4096``, one run): the batches are small and the envs
+step on the same cores. ``torch_threads=None`` leaves torch's setting alone.
 """
 
 from __future__ import annotations

@@ -32,6 +32,10 @@ is flat by default (row-major, so ``lidar.reshape(C, B)`` is the image), because
 stable-baselines3's env checker warns about every 2-D ``Box``; ``lidar_layout="image"``
 gives the (C, B) array (Gymnasium's checker passes; SB3's prints its "unconventional
 shape" note, as it does for the raw env's ``points``).
+
+:func:`compact_observation_batch` computes the view of a vector env's whole batch at once
+(for :class:`uav_nav_gym.zoo.batched.BatchedSteps`); the state includes the task's
+commanded speed ``target_speed``, passed through from the env's observation.
 """
 
 from __future__ import annotations
