@@ -59,13 +59,15 @@ class PpoHyperparameters:
         reward_collision: collision penalty of the training RewardConfig (the default env
             uses 10); the other reward weights are the env's defaults.
         reward_success: success bonus of the training RewardConfig (default 10).
-        reward_speed: speed-tracking weight of the training RewardConfig (default 0.2,
+        reward_speed: speed-tracking weight of the training RewardConfig (default 2,
             the env's default).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.
         eval_freq: env steps between held-out evaluations.
-        eval_episodes: held-out episodes per evaluation (seeds ``EVAL_SEED_OFFSET + k``).
+        eval_episodes: held-out seeds per validation cell and evaluation (seeds
+            ``EVAL_SEED_OFFSET + k``, each flown in every cell of
+            ``train.evaluation.VALIDATION_CELLS``).
         checkpoint_freq: env steps between checkpoints.
     """
 
@@ -94,11 +96,11 @@ class PpoHyperparameters:
     curriculum_fraction: float = 0.4
     reward_collision: float = 10.0
     reward_success: float = 10.0
-    reward_speed: float = 0.2
+    reward_speed: float = 2.0
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
     eval_freq: int = 250_000
-    eval_episodes: int = 50
+    eval_episodes: int = 10
     checkpoint_freq: int = 500_000
 
     def __post_init__(self) -> None:
