@@ -10,7 +10,9 @@ on the env's raw ``Dict`` observation (policy class
 :class:`planners.ppo.features.LidarActorCriticPolicy`; during training the rollout buffer
 :class:`train.buffers.EncodedRolloutBuffer` keeps each sample's parameter-free encoding
 instead of its point cloud), stepping ``num_envs`` envs in one compiled call
-(:class:`uav_nav_gym.vec_env.BatchedVecEnv`), with the training reward of
+(:class:`uav_nav_gym.vec_env.BatchedVecEnv`) and collecting rollouts on the encodings
+(:class:`train.rollout.EncodedPPO`: each observation encoded once, infos only at episode
+ends; ``--legacy-pipeline`` runs SB3's own loop, same math), with the training reward of
 :func:`train.envs.training_config` and a tree-density curriculum; held-out evaluations fly
 the *default* env (``preset="default"``, default reward) on seeds from ``EVAL_SEED_OFFSET``.
 
@@ -44,6 +46,7 @@ from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
 from train.evaluation import held_out_seeds
 from train.hyperparameters import PRESET_NAMES, VEC_ENV_KINDS, PpoHyperparameters, preset
+from train.rollout import EncodedPPO
 from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.config import preset as env_preset
 
@@ -76,13 +79,28 @@ def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
     }
 
 
+def algorithm(legacy: bool = False) -> type[PPO]:
+    """The PPO class trained: :class:`train.rollout.EncodedPPO` (lean rollouts, same
+    math), or with ``legacy`` SB3's own ``PPO`` (the pipeline before issue 13, kept
+    runnable for ``benchmarks/bench_training.py``: ``--legacy-pipeline``)."""
+    return PPO if legacy else EncodedPPO
+
+
 def build_model(
-    hp: PpoHyperparameters, env: Any, config: EnvConfig, tensorboard: str | None
+    hp: PpoHyperparameters,
+    env: Any,
+    config: EnvConfig,
+    tensorboard: str | None,
+    legacy: bool = False,
 ) -> PPO:
-    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU)."""
+    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU).
+
+    ``legacy``: the pipeline before issue 13 (SB3's ``PPO`` and its default per-tensor
+    Adam loop) instead of :class:`train.rollout.EncodedPPO` (lean rollouts, fused Adam);
+    same hyperparameters, same math."""
     architecture = policy_kwargs(hp, config)
     extractor = architecture["features_extractor_kwargs"]
-    return PPO(
+    return algorithm(legacy)(
         LidarActorCriticPolicy,
         env,
         rollout_buffer_class=EncodedRolloutBuffer,
@@ -116,6 +134,7 @@ def train(
     base_config: EnvConfig | None = None,
     tensorboard: bool = True,
     command: str | None = None,
+    legacy: bool = False,
 ) -> tuple[PPO, dict[str, Any]]:
     """Train (or resume) a run; returns the trained model (still in memory, its envs
     closed) and the summary also written to ``out_dir/summary.json``.
@@ -125,6 +144,7 @@ def train(
             applied (default preset); held-out evaluation flies it with the default reward.
         resume: a checkpoint ``.zip``; training continues up to ``hp.total_timesteps``
             total steps, counting the checkpoint's.
+        legacy: train with the pipeline before issue 13 (see :func:`build_model`).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(hp.torch_threads)
@@ -136,10 +156,10 @@ def train(
     if resume is not None:
         if not resume.is_file():
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint file.")
-        model = PPO.load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
+        model = algorithm(legacy).load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
     else:
-        model = build_model(hp, vec_env, config, tb_dir)
+        model = build_model(hp, vec_env, config, tb_dir, legacy)
     already = model.num_timesteps
     remaining = max(0, hp.total_timesteps - already)
 
@@ -177,6 +197,7 @@ def train(
         if evaluator.best_success >= 0
         else None,
         "held_out_episodes": hp.eval_episodes,
+        "pipeline": "legacy" if legacy else "encoded",
         "torch_version": torch.__version__,
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -203,6 +224,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    parser.add_argument(
+        "--legacy-pipeline",
+        action="store_true",
+        help="SB3's own rollout loop and Adam (slower, same math; for comparisons)",
+    )
     return parser
 
 
@@ -225,7 +251,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     command = "python -m train.ppo " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     _, summary = train(
-        hp, args.out, resume=args.resume, progress_bar=not args.no_progress_bar, command=command
+        hp,
+        args.out,
+        resume=args.resume,
+        progress_bar=not args.no_progress_bar,
+        command=command,
+        legacy=args.legacy_pipeline,
     )
     print(json.dumps(summary, indent=2))
     return 0
