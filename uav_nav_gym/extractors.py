@@ -30,10 +30,10 @@ because the compact view has already done the per-ray work:
 Output: ``(batch, lidar_features + state_features)``.
 
 Threads: the constructor sets ``torch.set_num_threads(torch_threads)`` (1 by default):
-on the loaded 2-core machine PPO with the shipped rl-zoo3 config trained at 220 env
-steps/s with 1 thread against 36 with 2 (``benchmarks/bench_rl_throughput.py --algos ppo
---forms compact+extractor --threads 1,2``): the batches are small and the envs step on
-the same cores. ``torch_threads=None`` leaves torch's setting alone.
+on the loaded 2-core machine the shipped rl-zoo3 PPO config trained at 613 env steps/s
+with 1 thread against 221 with 2 (``benchmarks/bench_rl_throughput.py --algos ppo --cases
+shipped --threads 1,2 --ppo-steps 4096``, one run): the batches are small and the envs
+step on the same cores. ``torch_threads=None`` leaves torch's setting alone.
 """
 
 from __future__ import annotations
@@ -141,10 +141,17 @@ class CompactLidarExtractor(BaseFeaturesExtractor):
         rings, band-major; (batch, state inputs) scaled state), as the module docstring says.
         """
         ranges = observations["lidar"].reshape(-1, self.channels, self.azimuth_bins)
-        closeness = (1.0 - ranges / self.max_range).clamp(0.0, 1.0)
-        # (batch, bins, channels) -> nearest return per band of rings -> (batch, groups * bins)
-        pooled = nn.functional.adaptive_max_pool1d(closeness.transpose(1, 2), self.ring_groups)
-        lidar = pooled.transpose(1, 2).reshape(ranges.shape[0], -1)
+        batch = ranges.shape[0]
+        # The nearest return per band of rings, pooled on the ranges (closeness falls with
+        # range), so the rest works on groups * bins values instead of channels * bins.
+        if self.channels % self.ring_groups == 0:
+            bands = ranges.reshape(batch, self.ring_groups, -1, self.azimuth_bins)
+            nearest = bands.amin(dim=2)  # (batch, groups, bins)
+        else:  # uneven bands: adaptive pooling's overlapping bands
+            nearest = -nn.functional.adaptive_max_pool1d(
+                -ranges.transpose(1, 2), self.ring_groups
+            ).transpose(1, 2)
+        lidar = (1.0 - nearest.reshape(batch, -1) / self.max_range).clamp(0.0, 1.0)
 
         goal = observations["goal"]
         distance = goal.norm(dim=1, keepdim=True)
