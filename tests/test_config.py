@@ -181,6 +181,7 @@ OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
             "proximity",
             "time",
             "speed",
+            "energy",
         )
     },
     "RewardConfig.proximity_distance": _at_most(0.0),

@@ -236,3 +236,20 @@ def test_validation_cells_fly_each_density_and_commanded_speed_on_the_same_seeds
     )
     env.reset(seed=seeds[0])
     assert dense > 2 * len(env.unwrapped.forest.trees)
+
+
+def test_the_model_card_lists_every_stage_the_model_descends_from(tmp_path):
+    import json
+
+    from train.evaluate_ppo import training_chain
+
+    first, second, third = (tmp_path / name for name in ("first", "second", "third"))
+    for run, parent in ((first, None), (second, first), (third, second)):
+        run.mkdir()
+        summary = {"command": f"train {run.name}", "timesteps": 10, "wall_time_s": 1.0}
+        if parent is not None:
+            summary["initialised_from"] = str(parent / "selected_model.zip")
+        (run / "summary.json").write_text(json.dumps(summary))
+    chain = training_chain(third)
+    assert [stage["command"] for stage in chain] == ["train first", "train second", "train third"]
+    assert training_chain(tmp_path / "missing") == []

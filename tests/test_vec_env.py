@@ -43,7 +43,13 @@ MISMATCHED = dataclasses.replace(
     DEFAULT, mismatch=MismatchConfig(mass=0.2, drag=0.2, thrust=0.2, attitude_time_constant=0.2)
 )
 EVERYTHING = dataclasses.replace(
-    FAULTY, wind=WINDY.wind, action_delay=0.05, mismatch=MISMATCHED.mismatch
+    FAULTY,
+    wind=WINDY.wind,
+    action_delay=0.05,
+    mismatch=MISMATCHED.mismatch,
+    # Every reward term on, with commanded speeds drawn per episode.
+    reward=RewardConfig(time=0.01, speed=2.0, energy=0.1),
+    target_speed=(0.5, 4.0),
 )
 
 
@@ -151,15 +157,16 @@ def test_rendering_is_refused_with_an_explanation():
 
 
 def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
-    weights = RewardConfig(proximity=0.3, control_effort=0.05, speed=0.4)
+    weights = RewardConfig(proximity=0.3, control_effort=0.05, speed=0.4, energy=0.3)
     rng = np.random.default_rng(5)
     n = 200
     previous, now = rng.uniform(0, 30, n), rng.uniform(0, 30, n)
     reached, failed = rng.random(n) < 0.2, rng.random(n) < 0.2
     actions, clearance = rng.uniform(-1, 1, (n, 4)), rng.uniform(-0.5, 2.0, n)
     speed, target = rng.uniform(0, 6, n), rng.uniform(0.1, 5, n)
+    rotor = rng.uniform(0, 8, n)
     batch = rewards.reward_terms_batch(
-        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1
+        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1, rotor
     )
     for b in range(n):
         single = rewards.reward_terms(
@@ -173,6 +180,7 @@ def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
             speed[b],
             target[b],
             0.1,
+            rotor[b],
         )
         assert {name: batch[name][b] for name in single} == single
 

@@ -78,6 +78,7 @@ def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> En
         collision=hp.reward_collision,
         success=hp.reward_success,
         speed=hp.reward_speed,
+        energy=hp.reward_energy,
     )
     speed = (
         hp.target_speed_low

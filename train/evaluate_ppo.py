@@ -119,6 +119,24 @@ def _mean_over_successes(rows: list[dict[str, Any]], key: str) -> float | None:
     return round(float(np.mean(values)), 3) if values else None
 
 
+def training_chain(run_dir: Path) -> list[dict[str, Any]]:
+    """The runs behind ``run_dir``, oldest first: each run's ``--init`` model's directory
+    holds the summary of the run it came from (as far as those summaries exist)."""
+    chain: list[dict[str, Any]] = []
+    current: Path | None = run_dir
+    while current is not None and (current / "summary.json").is_file() and len(chain) < 20:
+        summary = json.loads((current / "summary.json").read_text())
+        chain.append(
+            {
+                key: summary.get(key)
+                for key in ("command", "timesteps", "wall_time_s", "env_steps_per_s", "pipeline")
+            }
+        )
+        parent = summary.get("initialised_from")
+        current = Path(parent).parent if parent else None
+    return chain[::-1]
+
+
 def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:
     """Copy ``model`` to the shipped location and write its card; returns the card's path."""
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -144,8 +162,8 @@ def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:
             "episode, and a tree-density curriculum from density_start to density_end over "
             "the first curriculum_fraction of training"
         ),
-        # The behaviour-cloning warm start the PPO started from, if any (train.imitation).
-        "warm_start": summary.get("warm_start"),
+        # Every run the model descends from (each --init's run), first stage first.
+        "training_chain": training_chain(run_dir),
         # How the checkpoint was picked (python -m train.select_checkpoint), on seeds
         # disjoint from both the training and the test seeds.
         "validation": selection,

@@ -61,6 +61,8 @@ class PpoHyperparameters:
         reward_success: success bonus of the training RewardConfig (default 10).
         reward_speed: speed-tracking weight of the training RewardConfig (default 2,
             the env's default).
+        reward_energy: energy weight of the training RewardConfig (default 0, the env's
+            default; the shipped model's fine-tuning stage uses 0.05, see its card).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.
@@ -97,6 +99,7 @@ class PpoHyperparameters:
     reward_collision: float = 10.0
     reward_success: float = 10.0
     reward_speed: float = 2.0
+    reward_energy: float = 0.0
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
     eval_freq: int = 250_000
@@ -140,8 +143,10 @@ class PpoHyperparameters:
                 f"target_speed_low={self.target_speed_low!r}, target_speed_high="
                 f"{self.target_speed_high!r} are invalid: expected 0 < low <= high <= 5 m/s."
             )
-        if not (math.isfinite(self.reward_speed) and self.reward_speed >= 0):
-            raise ValueError(f"reward_speed={self.reward_speed!r} is invalid: expected >= 0.")
+        for name in ("reward_speed", "reward_energy"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}={value!r} is invalid: expected a weight >= 0.")
         if not self.net_arch or any(width < 1 for width in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} is invalid: expected widths >= 1.")
 

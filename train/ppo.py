@@ -233,6 +233,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--torch-threads", type=int, help="torch intra-op threads (default 1)")
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
+    parser.add_argument(
+        "--reward-energy", type=float, help="energy weight of the training reward (default 0)"
+    )
+    parser.add_argument(
+        "--reward-speed", type=float, help="speed weight of the training reward (default 2)"
+    )
+    parser.add_argument("--learning-rate", type=float, help="initial Adam step size")
     parser.add_argument("--init", type=Path, help="cloned model .zip to warm-start from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     parser.add_argument(
@@ -254,6 +261,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "eval_freq": args.eval_freq,
         "eval_episodes": args.eval_episodes,
         "torch_threads": args.torch_threads,
+        "reward_energy": args.reward_energy,
+        "reward_speed": args.reward_speed,
+        "learning_rate": args.learning_rate,
     }
     try:
         hp = preset(args.preset).replace(**{k: v for k, v in overrides.items() if v is not None})

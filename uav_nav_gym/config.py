@@ -305,6 +305,8 @@ class RewardConfig:
             commanded loses more than the progress it gains; the default 2 keeps that true
             with the success bonus's discounting, and the PPO trained with it holds the
             commanded speed (its model card).
+        energy: penalty per m/s^2 of the step's rotor acceleration beyond hovering, the
+            step's share of the paper's energy metric (0: off, the default).
     """
 
     progress: float = 1.0
@@ -315,10 +317,12 @@ class RewardConfig:
     proximity_distance: float = 0.5
     time: float = 0.0
     speed: float = 2.0
+    energy: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
             "progress", "success", "collision", "control_effort", "proximity", "time", "speed",
+            "energy",
         ):  # fmt: skip
             value = getattr(self, name)
             _require(_is_number(value) and value >= 0, name, value, "a finite weight >= 0")

@@ -31,7 +31,8 @@ World frame: x along the course (start -> goal roughly +x), y left, z up, ground
 
 ## Rewards
 The sum of the named terms of :mod:`uav_nav_gym.rewards` (progress, success, collision,
-control effort, proximity, time, speed), each reported in ``info`` as ``reward_<name>``.
+control effort, proximity, time, speed, energy), each reported in ``info`` as
+``reward_<name>``.
 ``speed`` penalises the flown speed's error against ``target_speed``:
 ``-RewardConfig.speed * ||v| - v_c| * control_period`` (weight 2 per metre of mismatch).
 
@@ -101,7 +102,8 @@ forest; any other key raises ``ValueError``.
   off, observations, rewards and dynamics are bit-identical to before.
 - v0 (issue 13): reward term ``speed`` added, ``-2 * ||v| - v_c| * control_period`` per step
   by default (``RewardConfig.speed``; 0 restores the previous reward exactly), reported as
-  ``info["reward_speed"]``. Observations and dynamics are unchanged.
+  ``info["reward_speed"]``; reward term ``energy`` added, off (weight 0) by default.
+  Observations and dynamics are unchanged.
 """
 
 from __future__ import annotations
@@ -319,6 +321,11 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             speed=speed,
             target_speed=float(self._target_speed32[0]),
             control_period=self.config.control_period,
+            rotor_acceleration=math.sqrt(
+                rotor_acceleration[0] * rotor_acceleration[0]
+                + rotor_acceleration[1] * rotor_acceleration[1]
+                + rotor_acceleration[2] * rotor_acceleration[2]
+            ),
         )
         self._goal_distance = goal_distance
         if self.render_mode is not None:

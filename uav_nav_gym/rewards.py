@@ -15,7 +15,10 @@ Each term is a float per step:
   control period ``tau`` [s]: metres of speed mismatch, in the progress term's unit. With
   ``w_speed > w_progress`` flying faster than commanded never pays: each extra m/s gains
   ``w_progress * tau`` of progress per step and costs ``w_speed * tau`` (the default 2 also
-  covers what the earlier success bonus gains through discounting).
+  covers what the earlier success bonus gains through discounting);
+- ``energy``: ``-w_energy * |a|``, with ``a = (T / m) z_B - g z_W`` the step's rotor
+  acceleration beyond hovering [m/s^2] (``info["rotor_acceleration"]``): the step's share of
+  the paper's energy metric (:mod:`uav_nav_gym.metrics`). Off (0) by default.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ REWARD_TERMS: tuple[str, ...] = (
     "proximity",
     "time",
     "speed",
+    "energy",
 )
 
 
@@ -46,6 +50,7 @@ def reward_terms(
     speed: float,
     target_speed: float,
     control_period: float,
+    rotor_acceleration: float = 0.0,
 ) -> dict[str, float]:
     """The named terms of one step (see the module docstring); ``sum(values)`` is the reward.
 
@@ -58,6 +63,7 @@ def reward_terms(
         speed: flown speed ``|v|`` at the end of the step [m/s].
         target_speed: the episode's commanded speed [m/s], > 0.
         control_period: the step's duration [s].
+        rotor_acceleration: ``|a|`` of the step [m/s^2] (the energy term's input).
     """
     closeness = max(0.0, 1.0 - max(surface_clearance, 0.0) / weights.proximity_distance)
     return {
@@ -68,6 +74,7 @@ def reward_terms(
         "proximity": -weights.proximity * closeness,
         "time": -weights.time,
         "speed": -weights.speed * abs(speed - target_speed) * control_period,
+        "energy": -weights.energy * rotor_acceleration,
     }
 
 
@@ -87,6 +94,7 @@ def reward_terms_batch(
     speed: np.ndarray,
     target_speed: np.ndarray,
     control_period: float,
+    rotor_acceleration: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """:func:`reward_terms` for ``B`` envs at once: each term is a (B,) array.
 
@@ -106,4 +114,6 @@ def reward_terms_batch(
         "proximity": -weights.proximity * closeness,
         "time": np.full(batch, -weights.time),
         "speed": -weights.speed * np.abs(speed - target_speed) * control_period,
+        "energy": -weights.energy
+        * (np.zeros(batch) if rotor_acceleration is None else rotor_acceleration),
     }

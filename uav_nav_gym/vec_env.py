@@ -220,6 +220,11 @@ class BatchedVecEnv(DummyVecEnv):
             # float32 -> float64 exactly as the single env's float(target_speed32[0]).
             target_speed=self.buf_obs["target_speed"][:, 0].astype(np.float64),
             control_period=config.control_period,
+            rotor_acceleration=np.sqrt(
+                physics.rotor_acceleration[:, 0] * physics.rotor_acceleration[:, 0]
+                + physics.rotor_acceleration[:, 1] * physics.rotor_acceleration[:, 1]
+                + physics.rotor_acceleration[:, 2] * physics.rotor_acceleration[:, 2]
+            ),
         )
         self._goal_distance = goal_distance
         reward = np.zeros(self.num_envs)
