@@ -162,8 +162,8 @@ class PpoHyperparameters:
 
 
 PRESETS: dict[str, PpoHyperparameters] = {
-    # The shipped model's run: 3.0M steps in 8 minutes (6,300 steps/s with the held-out
-    # evaluations) on the 2-core reference machine.
+    # The shipped (v2) model's run: 3.0M steps in 33.6 minutes with SB3's rollout loop on
+    # the loaded 2-core machine (23.7 minutes with EncodedPPO while sharing the cores).
     "full": PpoHyperparameters(),
     # A quick look at whether learning starts (a few minutes).
     "short": PpoHyperparameters(total_timesteps=500_000, eval_freq=100_000, eval_episodes=20),
