@@ -146,7 +146,6 @@ def evaluate_episodes(
         obs, slot = start(env)
         slots.append(slot)
         observations.append(obs)
-    outcomes: list[EpisodeOutcome] = []
     by_index: dict[int, EpisodeOutcome] = {}
     while any(slot is not None for slot in slots):
         active = [i for i, slot in enumerate(slots) if slot is not None]
@@ -167,20 +166,17 @@ def evaluate_episodes(
             slot["speed_error"] += abs(float(np.linalg.norm(info["velocity"])) - target) / target
             observations[i] = obs
             if terminated or truncated:
-                outcomes.append(
-                    EpisodeOutcome(
-                        seed=slot["seed"],
-                        success=bool(info["is_success"]),
-                        collision=bool(info["collision"]),
-                        out_of_bounds=bool(info["out_of_bounds"]),
-                        timeout=bool(truncated and not terminated),
-                        steps=slot["steps"],
-                        non_finite_actions=slot["bad"],
-                        target_speed=target,
-                        speed_error=slot["speed_error"] / slot["steps"],
-                    )
+                by_index[slot["index"]] = EpisodeOutcome(
+                    seed=slot["seed"],
+                    success=bool(info["is_success"]),
+                    collision=bool(info["collision"]),
+                    out_of_bounds=bool(info["out_of_bounds"]),
+                    timeout=bool(truncated and not terminated),
+                    steps=slot["steps"],
+                    non_finite_actions=slot["bad"],
+                    target_speed=target,
+                    speed_error=slot["speed_error"] / slot["steps"],
                 )
-                by_index[slot["index"]] = outcomes[-1]
                 if pending:
                     observations[i], slots[i] = start(envs[i])
                 else:

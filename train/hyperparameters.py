@@ -62,7 +62,7 @@ class PpoHyperparameters:
         reward_speed: speed-tracking weight of the training RewardConfig (default 2,
             the env's default).
         reward_energy: energy weight of the training RewardConfig (default 0, the env's
-            default; the shipped model's fine-tuning stage uses 0.05, see its card).
+            default; a fine-tuning stage with 0.05 was tried and not shipped, see the README).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.

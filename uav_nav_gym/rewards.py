@@ -50,7 +50,7 @@ def reward_terms(
     speed: float,
     target_speed: float,
     control_period: float,
-    rotor_acceleration: float = 0.0,
+    rotor_acceleration: float,
 ) -> dict[str, float]:
     """The named terms of one step (see the module docstring); ``sum(values)`` is the reward.
 
@@ -94,7 +94,7 @@ def reward_terms_batch(
     speed: np.ndarray,
     target_speed: np.ndarray,
     control_period: float,
-    rotor_acceleration: np.ndarray | None = None,
+    rotor_acceleration: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """:func:`reward_terms` for ``B`` envs at once: each term is a (B,) array.
 
@@ -114,6 +114,5 @@ def reward_terms_batch(
         "proximity": -weights.proximity * closeness,
         "time": np.full(batch, -weights.time),
         "speed": -weights.speed * np.abs(speed - target_speed) * control_period,
-        "energy": -weights.energy
-        * (np.zeros(batch) if rotor_acceleration is None else rotor_acceleration),
+        "energy": -weights.energy * rotor_acceleration,
     }
