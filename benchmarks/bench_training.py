@@ -10,12 +10,15 @@ figure is what a training run sees. The two pipelines take turns, ``--rounds`` t
 
 - ``legacy``: the pipeline before issue 13: ``build_model(..., legacy=True)`` (SB3's
   ``PPO.collect_rollouts`` on the raw ``Dict`` observations, full info dicts, SB3's
-  default per-tensor Adam loop), with the forest route check of that time swapped in
-  while it runs (:func:`legacy_route_check`: ``scipy.ndimage.label`` and a numpy disk
-  stencil; same forests, about four times the cost);
+  default per-tensor Adam loop, torch on one thread throughout), with the world of that
+  time swapped in while it runs (:func:`legacy_world`: the forest route check by
+  ``scipy.ndimage.label`` and a numpy disk stencil, about four times today's cost, and
+  the batched env's rows stepped on one numba thread);
 - ``encoded``: the default, :class:`train.rollout.EncodedPPO` (each observation encoded
-  once, infos only at episode ends, fused Adam, no distribution argument checks) with
-  today's route check (``uav_nav_gym.world._connected``, ``_stamp_kernel``).
+  once, infos only at episode ends, fused Adam, no distribution argument checks, the
+  update on ``update_threads`` torch threads) with today's world (compiled route check
+  ``uav_nav_gym.world._connected`` / ``_stamp_kernel``, the batched env's rows over
+  numba's threads).
 
 Columns: env steps/s (wall clock), CPU us per sample (this process's CPU time: a loaded
 machine inflates wall time more than CPU time), and the wall time per sample spent
@@ -36,6 +39,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import torch
 from scipy import ndimage
@@ -97,14 +101,18 @@ def _connected_scipy(free: np.ndarray, si: int, sj: int, gi: int, gj: int) -> bo
 
 
 @contextlib.contextmanager
-def legacy_route_check() -> Iterator[None]:
-    """Within the block, forests are checked for a route as before issue 13."""
+def legacy_world() -> Iterator[None]:
+    """Within the block, forests are checked for a route as before issue 13, and the
+    batched env steps its rows on one thread, as it did then."""
     saved = world._stamp_disks, world._connected
+    threads = numba.get_num_threads()
     world._stamp_disks, world._connected = _stamp_disks_numpy, _connected_scipy
+    numba.set_num_threads(1)
     try:
         yield
     finally:
         world._stamp_disks, world._connected = saved
+        numba.set_num_threads(threads)
 
 
 @dataclass
@@ -146,7 +154,7 @@ class Pipeline:
             setattr(self.model, name, timed)
 
     def _world(self) -> contextlib.AbstractContextManager[None]:
-        return legacy_route_check() if self.legacy else contextlib.nullcontext()
+        return legacy_world() if self.legacy else contextlib.nullcontext()
 
     def time(self, rollouts: int) -> Timing:
         """Trains ``rollouts`` more rollouts (with their updates) and times them."""
@@ -212,7 +220,8 @@ def main() -> None:
     )
     print(
         f"(default preset, {ROLLOUT:,}-sample rollouts, batch {base.batch_size}, "
-        f"{base.n_epochs} epochs, torch threads {base.torch_threads}; medians of "
+        f"{base.n_epochs} epochs, torch threads {base.torch_threads} collecting / "
+        f"{base.update_threads} updating (legacy: 1 / 1); medians of "
         f"{args.rounds} interleaved rounds of {args.rollouts} rollouts after one warm-up, "
         "PPO updates included; collect/update = wall time per sample collecting the "
         "rollout / in the PPO update)"

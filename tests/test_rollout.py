@@ -32,7 +32,8 @@ class _Sb3Collection(PPO):
 
 
 def test_encoded_collection_trains_exactly_as_sb3s_collection(tmp_path, monkeypatch):
-    hp = preset("smoke").replace(total_timesteps=3_072, seed=5)
+    # One torch thread in both updates: the thread count changes float rounding.
+    hp = preset("smoke").replace(total_timesteps=3_072, seed=5, update_threads=1)
     runs = {}
     for name in ("encoded", "sb3"):
         if name == "sb3":  # the same run with SB3's PPO class (and the same optimizer)
@@ -55,6 +56,29 @@ def test_encoded_collection_trains_exactly_as_sb3s_collection(tmp_path, monkeypa
     assert expected.keys() == got.keys()
     for key in expected:
         assert torch.equal(expected[key], got[key]), key
+
+
+def test_update_runs_on_update_threads_and_restores_the_collection_threads(monkeypatch):
+    seen = []
+
+    def spy_train(self):
+        seen.append(torch.get_num_threads())
+
+    monkeypatch.setattr(PPO, "train", spy_train)
+    env = _batched(3)
+    model = EncodedPPO("MultiInputPolicy", env, n_steps=8, batch_size=24, update_threads=2)
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        model.train()
+        assert seen == [2] and torch.get_num_threads() == 1
+        model.update_threads = None  # leaves torch's setting alone
+        model.train()
+        assert seen == [2, 1]
+    finally:
+        torch.set_num_threads(previous)
+    with pytest.raises(ValueError, match="update_threads=0 is invalid"):
+        EncodedPPO("MultiInputPolicy", env, update_threads=0)
 
 
 def _batched(seed: int) -> BatchedVecEnv:

@@ -37,8 +37,12 @@ class PpoHyperparameters:
             DummyVecEnv, one ``env.step`` after another) or ``"subproc"`` (one process per
             env). They give the same transitions; ``"batched"`` is the fastest by far on
             the 2-core reference machine (see ``benchmarks/bench_training.py``).
-        torch_threads: torch intra-op threads. 1: the networks are tiny, so extra threads
-            only add synchronisation overhead (2 threads halved the throughput).
+        torch_threads: torch intra-op threads while collecting rollouts (and evaluating).
+            1: their forward passes are 64-row batches, which a second thread only slows
+            down; the batched env's compiled step uses both cores meanwhile.
+        update_threads: torch intra-op threads during the PPO update
+            (:class:`train.rollout.EncodedPPO`). 2: its 1,024-row minibatches take about a
+            quarter less time on the 2-core machine than on one thread.
         n_steps: steps per env per rollout (rollout = ``n_steps * num_envs`` samples).
         batch_size: minibatch size for the gradient steps.
         n_epochs: passes over each rollout.
@@ -78,6 +82,7 @@ class PpoHyperparameters:
     num_envs: int = 64
     vec_env: VecEnvKind = "batched"
     torch_threads: int = 1
+    update_threads: int = 2
     n_steps: int = 64
     batch_size: int = 1024
     n_epochs: int = 3
@@ -108,8 +113,8 @@ class PpoHyperparameters:
 
     def __post_init__(self) -> None:
         positive_ints = (
-            "total_timesteps", "num_envs", "torch_threads", "n_steps", "batch_size",
-            "n_epochs", "eval_freq", "eval_episodes", "checkpoint_freq",
+            "total_timesteps", "num_envs", "torch_threads", "update_threads", "n_steps",
+            "batch_size", "n_epochs", "eval_freq", "eval_episodes", "checkpoint_freq",
         )  # fmt: skip
         for name in positive_ints:
             value = getattr(self, name)

@@ -41,6 +41,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.utils import set_random_seed
 
 from planners.ppo.features import GROUND_MARGIN, LidarActorCriticPolicy, LidarGoalExtractor
+from train import rollout
 from train.buffers import EncodedRolloutBuffer
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
@@ -100,7 +101,10 @@ def build_model(
     same hyperparameters, same math."""
     architecture = policy_kwargs(hp, config)
     extractor = architecture["features_extractor_kwargs"]
-    return algorithm(legacy)(
+    cls = algorithm(legacy)
+    # The pipeline before issue 13 ran its update on hp.torch_threads like its collection.
+    threads = {"update_threads": hp.update_threads} if issubclass(cls, rollout.EncodedPPO) else {}
+    return cls(
         LidarActorCriticPolicy,
         env,
         rollout_buffer_class=EncodedRolloutBuffer,
@@ -123,6 +127,7 @@ def build_model(
         seed=hp.seed,
         device="cpu",
         verbose=0,
+        **threads,
     )
 
 
@@ -163,6 +168,8 @@ def train(
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint file.")
         model = algorithm(legacy).load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
+        if isinstance(model, EncodedPPO):  # this run's setting, not the checkpoint's
+            model.update_threads = hp.update_threads
     else:
         model = build_model(hp, vec_env, config, tb_dir, legacy)
         if init is not None:
@@ -230,7 +237,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--eval-freq", type=int, help="env steps between held-out evaluations")
     parser.add_argument("--eval-episodes", type=int, help="held-out episodes per evaluation")
-    parser.add_argument("--torch-threads", type=int, help="torch intra-op threads (default 1)")
+    parser.add_argument(
+        "--torch-threads", type=int, help="torch threads while collecting rollouts (default 1)"
+    )
+    parser.add_argument(
+        "--update-threads", type=int, help="torch threads in the PPO update (default 2)"
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
     parser.add_argument(
@@ -261,6 +273,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "eval_freq": args.eval_freq,
         "eval_episodes": args.eval_episodes,
         "torch_threads": args.torch_threads,
+        "update_threads": args.update_threads,
         "reward_energy": args.reward_energy,
         "reward_speed": args.reward_speed,
         "learning_rate": args.learning_rate,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator, Mapping
+from typing import Any
 
 import numpy as np
 import torch
@@ -81,18 +82,44 @@ class EncodedPPO(PPO):
     fused kernel (:func:`use_fused_adam`) and torch distributions' argument checks off
     during collection and update (:func:`unchecked_distributions`).
 
+    Args:
+        update_threads: torch intra-op threads during the PPO update (``train``), restored
+            afterwards; ``None`` leaves torch's setting alone. Collection's forward passes
+            are 64-row batches that a second thread only slows down, but the update's
+            1,024-row minibatches gain from it (about a quarter less update time on the
+            2-core machine, ``benchmarks/bench_training.py``). The thread count changes
+            float rounding in the matrix products, not the algorithm.
+        *args, **kwargs: SB3's ``PPO`` arguments.
+
     Saved files are ordinary SB3 PPO files (``PPO.load`` reads them; so does
     ``EncodedPPO.load``). Between rollouts ``_last_obs`` holds the (B, D) encoding of the
     current observations instead of the raw ``Dict`` batch.
     """
+
+    def __init__(self, *args: Any, update_threads: int | None = None, **kwargs: Any) -> None:
+        if update_threads is not None and update_threads < 1:
+            raise ValueError(
+                f"update_threads={update_threads} is invalid: expected a thread count >= 1, "
+                "or None to leave torch's setting alone."
+            )
+        self.update_threads = update_threads
+        super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
         super()._setup_model()
         use_fused_adam(self)
 
     def train(self) -> None:
-        with unchecked_distributions():
-            super().train()
+        threads = torch.get_num_threads()
+        # getattr: a model loaded from a file saved before this attribute existed.
+        update_threads = getattr(self, "update_threads", None)
+        if update_threads is not None:
+            torch.set_num_threads(update_threads)
+        try:
+            with unchecked_distributions():
+                super().train()
+        finally:
+            torch.set_num_threads(threads)
 
     def collect_rollouts(
         self,

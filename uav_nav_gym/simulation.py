@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from uav_nav_gym.dynamics import _integrate, quaternion_from_euler, rotation_matrix
 from uav_nav_gym.sensors import _faulty_scan_kernel, _scan_kernel
@@ -302,7 +302,7 @@ def _own_state_into(
         quaternion[i] = q[i]
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def advance_batch(
     states: np.ndarray,
     commands: np.ndarray,
@@ -337,8 +337,12 @@ def advance_batch(
     Each row runs the single-vehicle functions themselves, so a batch row equals what one
     env computes, bit for bit (``tests/test_vec_env.py``). One call for the whole batch
     removes the per-env Python work of ``env.step``, which was two thirds of a training
-    step. Serial on purpose: numba's threads gave about 5% with a passive OpenMP wait
-    policy and lost a quarter with the default spinning one, next to torch's threads.
+    step. The rows run in parallel over numba's threads (one per core unless
+    ``numba.set_num_threads`` says otherwise): training collects rollouts with torch on
+    one thread, so the second core is free during this call; with the PPO update on two
+    torch threads (``train.rollout.EncodedPPO``) it cut a training sample's wall time by
+    about a tenth (``benchmarks/bench_training.py``). Rows share no output, so the result
+    does not depend on the thread count.
 
     Args:
         states: (B, 9) states, overwritten with the new states.
@@ -354,7 +358,7 @@ def advance_batch(
             (B, N, 3) float32, hits (B, N) float32, ranges (B, N), position (B, 3) float32,
             velocity (B, 3) float32, quaternion (B, 4).
     """
-    for b in range(states.shape[0]):
+    for b in prange(states.shape[0]):
         forest = trees[b, : tree_counts[b]]
         state, acc, rotor, end_clearance[b], swept[b], low, high = advance(
             states[b], commands[b], wind[b], gravity, drag[b], tau_att[b], dt, forest, spacing
