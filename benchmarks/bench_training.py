@@ -5,20 +5,21 @@ Each pipeline builds the training envs and the PPO of ``train.ppo`` with the ``f
 preset's hyperparameters (64 batched envs, network, batch 1,024, 3 epochs, the encoded
 rollout buffer) and a 4,096-sample rollout, runs one warm-up rollout + update (JIT
 compilation), then times ``--rollouts`` rollouts *including* their PPO updates, so the
-figure is what a training run sees. The two pipelines take turns, ``--rounds`` times
-(interleaved, so both see the same machine load), and the table gives each one's median:
+figure is what a training run sees. The pipelines take turns, ``--rounds`` times
+(interleaved, so all see the same machine load), and the table gives each one's median:
 
 - ``legacy``: the pipeline before issue 13: ``build_model(..., legacy=True)`` (SB3's
   ``PPO.collect_rollouts`` on the raw ``Dict`` observations, full info dicts, SB3's
-  default per-tensor Adam loop, torch on one thread throughout), with the world of that
-  time swapped in while it runs (:func:`legacy_world`: the forest route check by
-  ``scipy.ndimage.label`` and a numpy disk stencil, about four times today's cost, and
-  the batched env's rows stepped on one numba thread);
+  default per-tensor Adam loop, one thread throughout), with the forest route check of
+  that time swapped in while it runs (:func:`legacy_route_check`:
+  ``scipy.ndimage.label`` and a numpy disk stencil; same forests, about four times the
+  cost);
 - ``encoded``: the default, :class:`train.rollout.EncodedPPO` (each observation encoded
-  once, infos only at episode ends, fused Adam, no distribution argument checks, the
-  update on ``update_threads`` torch threads) with today's world (compiled route check
-  ``uav_nav_gym.world._connected`` / ``_stamp_kernel``, the batched env's rows over
-  numba's threads).
+  once, infos only at episode ends, fused Adam, no distribution argument checks) with
+  today's route check (``uav_nav_gym.world._connected``, ``_stamp_kernel``), one thread;
+- ``encoded, 2+2 threads``: the same with ``env_threads=2`` (the batched env's rows over
+  two numba threads) and ``update_threads=2`` (the PPO update on two torch threads), the
+  settings the shipped model was trained with (``scripts/train_ppo.sh``).
 
 Columns: env steps/s (wall clock), CPU us per sample (this process's CPU time: a loaded
 machine inflates wall time more than CPU time), and the wall time per sample spent
@@ -26,7 +27,13 @@ collecting the rollout (env steps plus the policy's forward pass) and in the PPO
 A first row times the bare env (random gentle actions, one process) for reference;
 ``--all`` adds the other vec-env settings with the default pipeline.
 
+``--contention`` then times the two ``encoded`` settings beside a copy of themselves: two
+processes train at once (started together after their warm-ups) and each reports its env
+steps/s. Both libraries' OpenMP workers spin while they wait for work, which is what makes
+the threaded setting collapse there.
+
 Run: .venv/bin/python benchmarks/bench_training.py [--rounds 3] [--rollouts 2] [--all]
+[--contention]
 """
 
 from __future__ import annotations
@@ -34,12 +41,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import multiprocessing
 import statistics
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
-import numba
 import numpy as np
 import torch
 from scipy import ndimage
@@ -101,18 +109,14 @@ def _connected_scipy(free: np.ndarray, si: int, sj: int, gi: int, gj: int) -> bo
 
 
 @contextlib.contextmanager
-def legacy_world() -> Iterator[None]:
-    """Within the block, forests are checked for a route as before issue 13, and the
-    batched env steps its rows on one thread, as it did then."""
+def legacy_route_check() -> Iterator[None]:
+    """Within the block, forests are checked for a route as before issue 13."""
     saved = world._stamp_disks, world._connected
-    threads = numba.get_num_threads()
     world._stamp_disks, world._connected = _stamp_disks_numpy, _connected_scipy
-    numba.set_num_threads(1)
     try:
         yield
     finally:
         world._stamp_disks, world._connected = saved
-        numba.set_num_threads(threads)
 
 
 @dataclass
@@ -154,7 +158,7 @@ class Pipeline:
             setattr(self.model, name, timed)
 
     def _world(self) -> contextlib.AbstractContextManager[None]:
-        return legacy_world() if self.legacy else contextlib.nullcontext()
+        return legacy_route_check() if self.legacy else contextlib.nullcontext()
 
     def time(self, rollouts: int) -> Timing:
         """Trains ``rollouts`` more rollouts (with their updates) and times them."""
@@ -179,15 +183,47 @@ def _median_row(name: str, envs: int, timings: list[Timing]) -> str:
     return f"{name:<26} {envs:>5} {rate:>12,.0f} {cpu:>8.1f} {collect:>11.1f} {update:>10.1f}"
 
 
+def _contended_worker(hp: PpoHyperparameters, rollouts: int, barrier: Any, queue: Any) -> None:
+    pipeline = Pipeline(hp, legacy=False)
+    barrier.wait()  # both processes are warmed up: time them side by side
+    queue.put(pipeline.time(rollouts).rate)
+    pipeline.vec_env.close()
+
+
+def contended(hp: PpoHyperparameters, rollouts: int) -> list[float]:
+    """Each of two processes' env steps/s, training the same pipeline at the same time."""
+    context = multiprocessing.get_context("spawn")
+    barrier, queue = context.Barrier(2), context.Queue()
+    workers = [
+        context.Process(target=_contended_worker, args=(hp, rollouts, barrier, queue))
+        for _ in range(2)
+    ]
+    for worker in workers:
+        worker.start()
+    rates = [queue.get() for _ in workers]
+    for worker in workers:
+        worker.join()
+    return rates
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds per pipeline")
     parser.add_argument("--rollouts", type=int, default=2, help="timed rollouts per round")
     parser.add_argument("--all", action="store_true", help="also time the other vec envs")
+    parser.add_argument(
+        "--contention", action="store_true", help="also time each setting beside a copy of itself"
+    )
     args = parser.parse_args()
     base = preset("full")
     hp = base.replace(n_steps=ROLLOUT // base.num_envs)
-    pipelines = {"legacy": Pipeline(hp, legacy=True), "encoded": Pipeline(hp, legacy=False)}
+    threaded = hp.replace(env_threads=2, update_threads=2)
+    settings = {
+        "legacy": (hp, True),
+        "encoded": (hp, False),
+        "encoded, 2+2 threads": (threaded, False),
+    }
+    pipelines = {name: Pipeline(h, legacy=legacy) for name, (h, legacy) in settings.items()}
     timings: dict[str, list[Timing]] = {name: [] for name in pipelines}
     for _ in range(args.rounds):
         for name, pipeline in pipelines.items():
@@ -195,10 +231,10 @@ def main() -> None:
     for pipeline in pipelines.values():
         pipeline.vec_env.close()
     header = (
-        f"{'setting':<26} {'envs':>5} {'env steps/s':>12} {'CPU us':>8} {'collect us':>11} "
+        f"{'setting':<32} {'envs':>5} {'env steps/s':>12} {'CPU us':>8} {'collect us':>11} "
         f"{'update us':>10}"
     )
-    lines = [header, f"{'env only (no learning)':<26} {1:>5} {env_only():>12,.0f}"]
+    lines = [header, f"{'env only (no learning)':<32} {1:>5} {env_only():>12,.0f}"]
     lines += [_median_row(f"batched + PPO, {n}", base.num_envs, t) for n, t in timings.items()]
     if args.all:
         for kind, num_envs in OTHER_SETTINGS:
@@ -206,27 +242,28 @@ def main() -> None:
                                           n_steps=ROLLOUT // num_envs), legacy=False)  # fmt: skip
             lines.append(_median_row(f"{kind} + PPO, encoded", num_envs, [other.time(2)]))
             other.vec_env.close()
-    old, new = timings["legacy"], timings["encoded"]
-    per_round = [b.rate / a.rate for a, b in zip(old, new, strict=True)]
-    cpu_ratio = statistics.median(a.cpu / a.samples for a in old) / statistics.median(
-        b.cpu / b.samples for b in new
-    )
     print("\n".join(lines))
-    speedup = statistics.median(t.rate for t in new) / statistics.median(t.rate for t in old)
-    print(
-        f"encoded / legacy: {speedup:.2f}x "
-        f"env steps/s (per round: {', '.join(f'{r:.2f}' for r in per_round)}), "
-        f"{cpu_ratio:.2f}x fewer CPU us per sample"
-    )
+    old = timings["legacy"]
+    for name in ("encoded", "encoded, 2+2 threads"):
+        new = timings[name]
+        per_round = [b.rate / a.rate for a, b in zip(old, new, strict=True)]
+        speedup = statistics.median(t.rate for t in new) / statistics.median(t.rate for t in old)
+        print(
+            f"{name} / legacy: {speedup:.2f}x env steps/s "
+            f"(per round: {', '.join(f'{r:.2f}' for r in per_round)})"
+        )
+        assert all(math.isfinite(r) for r in per_round)
     print(
         f"(default preset, {ROLLOUT:,}-sample rollouts, batch {base.batch_size}, "
-        f"{base.n_epochs} epochs, torch threads {base.torch_threads} collecting / "
-        f"{base.update_threads} updating (legacy: 1 / 1); medians of "
-        f"{args.rounds} interleaved rounds of {args.rollouts} rollouts after one warm-up, "
-        "PPO updates included; collect/update = wall time per sample collecting the "
-        "rollout / in the PPO update)"
+        f"{base.n_epochs} epochs; medians of {args.rounds} interleaved rounds of "
+        f"{args.rollouts} rollouts after one warm-up, PPO updates included; collect/update "
+        "= wall time per sample collecting the rollout / in the PPO update)"
     )
-    assert all(math.isfinite(r) for r in per_round)
+    if args.contention:
+        print("\nbeside a copy of itself (two processes training at once), env steps/s each:")
+        for name, h in (("encoded", hp), ("encoded, 2+2 threads", threaded)):
+            rates = contended(h, args.rollouts)
+            print(f"{name:<32} {' / '.join(f'{r:,.0f}' for r in rates)}")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -53,11 +54,14 @@ EVERYTHING = dataclasses.replace(
 )
 
 
-def _pair(config: EnvConfig, count: int, seed: int) -> tuple[DummyVecEnv, BatchedVecEnv]:
+def _pair(
+    config: EnvConfig, count: int, seed: int, threads: int = 1
+) -> tuple[DummyVecEnv, BatchedVecEnv]:
     def build() -> gym.Env:
         return DensityCurriculum(UAVForestEnv(config=config))
 
-    reference, batched = DummyVecEnv([build] * count), BatchedVecEnv([build] * count)
+    reference = DummyVecEnv([build] * count)
+    batched = BatchedVecEnv([build] * count, threads=threads)
     reference.seed(seed)
     batched.seed(seed)
     return reference, batched
@@ -100,6 +104,25 @@ def test_batched_steps_equal_dummy_vec_env_bit_for_bit_across_episodes(config):
         _assert_same_step(expected, got, step)
         episodes_ended += int(expected[2].sum())
     assert episodes_ended >= 5, "the comparison must cover automatic resets"
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_two_threads_step_the_rows_exactly_as_one_and_restore_numbas_setting():
+    reference, batched = _pair(EVERYTHING, count=6, seed=4, threads=2)
+    reference.reset()
+    batched.reset()
+    before = numba.get_num_threads()
+    rng = np.random.default_rng(8)
+    for step in range(150):
+        actions = rng.uniform(-0.6, 0.6, (6, 4)).astype(np.float32)
+        _assert_same_step(reference.step(actions), batched.step(actions), step)
+        assert numba.get_num_threads() == before
+
+
+@pytest.mark.parametrize("threads", [0, 10_000, 1.5])
+def test_a_thread_count_outside_numbas_pool_is_refused(threads):
+    with pytest.raises(ValueError, match=r"threads=.* is invalid: expected an integer from 1"):
+        BatchedVecEnv([lambda: UAVForestEnv(config=DEFAULT)], threads=threads)
 
 
 def test_envs_with_different_forests_and_tree_counts_still_match():

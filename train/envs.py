@@ -108,7 +108,7 @@ def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:
     factories: list[Callable[[], gym.Env]] = [build] * hp.num_envs
     vec_env: VecEnv
     if batched:
-        vec_env = VecMonitor(BatchedVecEnv(factories))
+        vec_env = VecMonitor(BatchedVecEnv(factories, threads=hp.env_threads))
     elif hp.vec_env == "subproc":
         vec_env = SubprocVecEnv(factories, start_method="fork")
     else:

@@ -39,10 +39,17 @@ class PpoHyperparameters:
             the 2-core reference machine (see ``benchmarks/bench_training.py``).
         torch_threads: torch intra-op threads while collecting rollouts (and evaluating).
             1: their forward passes are 64-row batches, which a second thread only slows
-            down; the batched env's compiled step uses both cores meanwhile.
+            down.
+        env_threads: numba threads of the batched env's compiled step
+            (:class:`uav_nav_gym.vec_env.BatchedVecEnv` ``threads``; same transitions).
         update_threads: torch intra-op threads during the PPO update
-            (:class:`train.rollout.EncodedPPO`). 2: its 1,024-row minibatches take about a
-            quarter less time on the 2-core machine than on one thread.
+            (:class:`train.rollout.EncodedPPO`; the float rounding depends on it).
+            ``env_threads`` and ``update_threads`` are 1 by default: 2 and 2 train about a
+            fifth faster on an otherwise idle 2-core machine, but both libraries' OpenMP
+            workers spin while they wait, so beside another CPU-bound process (a second
+            training, the tests) a run becomes about ten times slower
+            (``benchmarks/bench_training.py --contention``). The shipped model was trained
+            with 2 and 2 (``scripts/train_ppo.sh``).
         n_steps: steps per env per rollout (rollout = ``n_steps * num_envs`` samples).
         batch_size: minibatch size for the gradient steps.
         n_epochs: passes over each rollout.
@@ -82,7 +89,8 @@ class PpoHyperparameters:
     num_envs: int = 64
     vec_env: VecEnvKind = "batched"
     torch_threads: int = 1
-    update_threads: int = 2
+    env_threads: int = 1
+    update_threads: int = 1
     n_steps: int = 64
     batch_size: int = 1024
     n_epochs: int = 3
@@ -113,7 +121,8 @@ class PpoHyperparameters:
 
     def __post_init__(self) -> None:
         positive_ints = (
-            "total_timesteps", "num_envs", "torch_threads", "update_threads", "n_steps",
+            "total_timesteps", "num_envs", "torch_threads", "env_threads", "update_threads",
+            "n_steps",
             "batch_size", "n_epochs", "eval_freq", "eval_episodes", "checkpoint_freq",
         )  # fmt: skip
         for name in positive_ints:

@@ -241,7 +241,14 @@ def _parser() -> argparse.ArgumentParser:
         "--torch-threads", type=int, help="torch threads while collecting rollouts (default 1)"
     )
     parser.add_argument(
-        "--update-threads", type=int, help="torch threads in the PPO update (default 2)"
+        "--env-threads",
+        type=int,
+        help="numba threads stepping the batched envs (default 1; 2 only on an idle machine)",
+    )
+    parser.add_argument(
+        "--update-threads",
+        type=int,
+        help="torch threads in the PPO update (default 1; 2 only on an idle machine)",
     )
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
@@ -273,6 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "eval_freq": args.eval_freq,
         "eval_episodes": args.eval_episodes,
         "torch_threads": args.torch_threads,
+        "env_threads": args.env_threads,
         "update_threads": args.update_threads,
         "reward_energy": args.reward_energy,
         "reward_speed": args.reward_speed,

@@ -86,9 +86,9 @@ class EncodedPPO(PPO):
         update_threads: torch intra-op threads during the PPO update (``train``), restored
             afterwards; ``None`` leaves torch's setting alone. Collection's forward passes
             are 64-row batches that a second thread only slows down, but the update's
-            1,024-row minibatches gain from it (about a quarter less update time on the
-            2-core machine, ``benchmarks/bench_training.py``). The thread count changes
-            float rounding in the matrix products, not the algorithm.
+            1,024-row minibatches gain from it on an otherwise idle machine (see
+            ``PpoHyperparameters.update_threads`` for the cost beside other work). The
+            thread count changes float rounding in the matrix products, not the algorithm.
         *args, **kwargs: SB3's ``PPO`` arguments.
 
     Saved files are ordinary SB3 PPO files (``PPO.load`` reads them; so does

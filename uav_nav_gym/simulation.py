@@ -337,12 +337,9 @@ def advance_batch(
     Each row runs the single-vehicle functions themselves, so a batch row equals what one
     env computes, bit for bit (``tests/test_vec_env.py``). One call for the whole batch
     removes the per-env Python work of ``env.step``, which was two thirds of a training
-    step. The rows run in parallel over numba's threads (one per core unless
-    ``numba.set_num_threads`` says otherwise): training collects rollouts with torch on
-    one thread, so the second core is free during this call; with the PPO update on two
-    torch threads (``train.rollout.EncodedPPO``) it cut a training sample's wall time by
-    about a tenth (``benchmarks/bench_training.py``). Rows share no output, so the result
-    does not depend on the thread count.
+    step. The rows run in parallel over numba's threads (``numba.set_num_threads``;
+    :class:`~uav_nav_gym.vec_env.BatchedVecEnv` sets its ``threads``, 1 by default, for
+    the call). Rows share no output, so the result does not depend on the thread count.
 
     Args:
         states: (B, 9) states, overwritten with the new states.

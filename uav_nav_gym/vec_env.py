@@ -3,7 +3,7 @@
 :class:`BatchedVecEnv` behaves like SB3's ``DummyVecEnv`` over the same envs (same seeds
 give the same observations, rewards, dones and infos, bit for bit; see
 ``tests/test_vec_env.py``), but one step of all ``B`` envs is a single numba call
-(:func:`uav_nav_gym.simulation.advance_batch`) spread over the machine's cores, instead of
+(:func:`uav_nav_gym.simulation.advance_batch`, on ``threads`` cores), instead of
 ``B`` Python ``env.step`` calls on one core. That is what PPO training needs on a 2-core
 machine: see ``benchmarks/bench_training.py``.
 
@@ -33,6 +33,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NamedTuple
 
 import gymnasium as gym
+import numba
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
@@ -77,12 +78,26 @@ class BatchedVecEnv(DummyVecEnv):
         env_fns: callables returning the envs; each must be a ``UAVForestEnv`` or a
             wrapper of one (``env.unwrapped``), and all must share the vehicle, lidar,
             reward, timing, goal radius and flight volume (the forest may differ).
+        threads: numba threads that step the rows (1 to ``numba.config.NUMBA_NUM_THREADS``,
+            the machine's cores by default). 1 by default: numba's OpenMP workers spin
+            between calls, so with 2 on a 2-core machine training runs about a tenth faster
+            when nothing else runs, but about ten times slower beside another CPU-bound
+            process (``benchmarks/bench_training.py --contention``). The transitions do
+            not depend on it.
 
     Raises:
-        ValueError: if an env is not a UAVForestEnv or the shared settings differ.
+        ValueError: if an env is not a UAVForestEnv, the shared settings differ, or
+            ``threads`` is out of range.
     """
 
-    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]]) -> None:
+    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], threads: int = 1) -> None:
+        available = numba.config.NUMBA_NUM_THREADS
+        if not (isinstance(threads, int) and 1 <= threads <= available):
+            raise ValueError(
+                f"threads={threads!r} is invalid: expected an integer from 1 to {available} "
+                "(numba's thread pool on this machine)."
+            )
+        self.threads = threads
         super().__init__(list(env_fns))
         self._bases: list[UAVForestEnv] = []
         for index, env in enumerate(self.envs):
@@ -315,35 +330,40 @@ class BatchedVecEnv(DummyVecEnv):
             wind=wind,
         )
         points, hits = self.buf_obs["points"], self.buf_obs["hits"]
-        simulation.advance_batch(
-            physics.states,
-            rows,
-            wind,
-            vehicle.gravity,
-            self._drag,
-            self._tau,
-            config.control_period / config.substeps,
-            self._trees,
-            self._tree_counts,
-            COLLISION_SAMPLE_SPACING,
-            self._directions,
-            config.lidar.max_range,
-            self._obs_low,
-            self._obs_high,
-            VELOCITY_BOUND,
-            physics.acceleration,
-            physics.rotor_acceleration,
-            physics.end_clearance,
-            physics.swept,
-            physics.path_low,
-            physics.path_high,
-            points,
-            hits,
-            physics.ranges,
-            self.buf_obs["position"],
-            self.buf_obs["velocity"],
-            physics.quaternion,
-        )
+        previous_threads = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            simulation.advance_batch(
+                physics.states,
+                rows,
+                wind,
+                vehicle.gravity,
+                self._drag,
+                self._tau,
+                config.control_period / config.substeps,
+                self._trees,
+                self._tree_counts,
+                COLLISION_SAMPLE_SPACING,
+                self._directions,
+                config.lidar.max_range,
+                self._obs_low,
+                self._obs_high,
+                VELOCITY_BOUND,
+                physics.acceleration,
+                physics.rotor_acceleration,
+                physics.end_clearance,
+                physics.swept,
+                physics.path_low,
+                physics.path_high,
+                points,
+                hits,
+                physics.ranges,
+                self.buf_obs["position"],
+                self.buf_obs["velocity"],
+                physics.quaternion,
+            )
+        finally:
+            numba.set_num_threads(previous_threads)
         self.buf_obs["attitude"][:] = physics.quaternion
         # The infos hold views of physics.states; resets write into the copy kept here.
         self._states = physics.states.copy()

@@ -4,8 +4,8 @@ rl-zoo3 always builds its vector env itself (``make_vec_env`` with ``DummyVecEnv
 ``SubprocVecEnv``: each env stepped in Python, one after the other); a hyperparameter file
 can only name wrappers around it. :class:`BatchedSteps` is such a wrapper: it takes the
 very envs rl-zoo3 built (``venv.envs``) and steps them together with
-:class:`uav_nav_gym.vec_env.BatchedVecEnv` (one numba call for the whole batch, spread
-over the cores), then applies the compact view (:func:`compact_observation_batch`) to the
+:class:`uav_nav_gym.vec_env.BatchedVecEnv` (one numba call for the whole batch, on one
+thread), then applies the compact view (:func:`compact_observation_batch`) to the
 batch at once instead of once per env. In a config::
 
     vec_env_wrapper: uav_nav_gym.zoo.batched.BatchedSteps
