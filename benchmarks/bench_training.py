@@ -180,7 +180,7 @@ def _median_row(name: str, envs: int, timings: list[Timing]) -> str:
     cpu = statistics.median(us(t.cpu, t) for t in timings)
     collect = statistics.median(us(t.collect, t) for t in timings)
     update = statistics.median(us(t.update, t) for t in timings)
-    return f"{name:<26} {envs:>5} {rate:>12,.0f} {cpu:>8.1f} {collect:>11.1f} {update:>10.1f}"
+    return f"{name:<36} {envs:>5} {rate:>12,.0f} {cpu:>8.1f} {collect:>11.1f} {update:>10.1f}"
 
 
 def _contended_worker(hp: PpoHyperparameters, rollouts: int, barrier: Any, queue: Any) -> None:
@@ -231,10 +231,10 @@ def main() -> None:
     for pipeline in pipelines.values():
         pipeline.vec_env.close()
     header = (
-        f"{'setting':<32} {'envs':>5} {'env steps/s':>12} {'CPU us':>8} {'collect us':>11} "
+        f"{'setting':<36} {'envs':>5} {'env steps/s':>12} {'CPU us':>8} {'collect us':>11} "
         f"{'update us':>10}"
     )
-    lines = [header, f"{'env only (no learning)':<32} {1:>5} {env_only():>12,.0f}"]
+    lines = [header, f"{'env only (no learning)':<36} {1:>5} {env_only():>12,.0f}"]
     lines += [_median_row(f"batched + PPO, {n}", base.num_envs, t) for n, t in timings.items()]
     if args.all:
         for kind, num_envs in OTHER_SETTINGS:
@@ -263,7 +263,7 @@ def main() -> None:
         print("\nbeside a copy of itself (two processes training at once), env steps/s each:")
         for name, h in (("encoded", hp), ("encoded, 2+2 threads", threaded)):
             rates = contended(h, args.rollouts)
-            print(f"{name:<32} {' / '.join(f'{r:,.0f}' for r in rates)}")
+            print(f"{name:<36} {' / '.join(f'{r:,.0f}' for r in rates)}")
 
 
 if __name__ == "__main__":
