@@ -73,7 +73,8 @@ class PpoHyperparameters:
         reward_speed: speed-tracking weight of the training RewardConfig (default 2,
             the env's default).
         reward_energy: energy weight of the training RewardConfig (default 0, the env's
-            default; a fine-tuning stage with 0.05 was tried and not shipped, see the README).
+            default; the shipped model's second stage uses 0.05 with ``reward_speed`` 3,
+            ``scripts/train_ppo.sh``).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.
@@ -176,8 +177,9 @@ class PpoHyperparameters:
 
 
 PRESETS: dict[str, PpoHyperparameters] = {
-    # The shipped (v2) model's run: 3.0M steps in 33.6 minutes with SB3's rollout loop on
-    # the loaded 2-core machine (23.7 minutes with EncodedPPO while sharing the cores).
+    # The shipped (v3) model's first stage: 3.0M steps in 12.2 minutes with its validations
+    # on the idle 2-core machine, with env_threads=2 and update_threads=2
+    # (scripts/train_ppo.sh; the second stage overrides the reward and the step budget).
     "full": PpoHyperparameters(),
     # A quick look at whether learning starts (a few minutes).
     "short": PpoHyperparameters(total_timesteps=500_000, eval_freq=100_000, eval_episodes=20),

@@ -40,8 +40,8 @@ OBSERVATION_KEYS: tuple[str, ...] = (
     "target_speed",
 )
 """Every key of the env's observation; a model reads the subset it was trained on (the
-shipped v2 model reads all of them; a model trained before ``target_speed`` existed
-ignores that key)."""
+shipped model, like every model since v2, reads all of them; a model trained before
+``target_speed`` existed ignores that key)."""
 
 # Schedules and the rollout buffer are only needed to continue training; replacing them at
 # load time means inference never unpickles training-side code (planners/ must not depend
