@@ -10,7 +10,6 @@ Each Ray run is the CLI's own (a local instance of 2 CPUs, or a test cluster thr
 from __future__ import annotations
 
 import csv
-import signal
 import sys
 from collections import Counter
 from pathlib import Path
@@ -129,8 +128,13 @@ def test_a_killed_worker_is_retried_and_its_episode_recorded_once(
 def test_an_interrupted_ray_run_leaves_a_csv_that_resume_completes(
     ray, process_run, tmp_path, monkeypatch
 ) -> None:
-    """Ctrl-C (SIGINT to this process) after the second row; then --resume, on the process
-    backend, flies exactly the missing episodes."""
+    """Ctrl-C after the second row; then --resume, on the process backend, flies exactly
+    the missing episodes.
+
+    The interrupt is the KeyboardInterrupt that Python's SIGINT handler raises in the main
+    thread, raised right there: a real signal (``signal.raise_signal``) was not always
+    turned into one on a loaded machine (seen once in CI, under xdist), which made the
+    test's outcome depend on timing rather than on the CSV handling it checks."""
     append = EpisodeLog.append
     written: list[int] = []
 
@@ -138,7 +142,7 @@ def test_an_interrupted_ray_run_leaves_a_csv_that_resume_completes(
         append(self, row)
         written.append(1)
         if len(written) == 2:
-            signal.raise_signal(signal.SIGINT)
+            raise KeyboardInterrupt
 
     monkeypatch.setattr(EpisodeLog, "append", append_then_interrupt)
     assert evaluate(tmp_path, "--backend", "ray") == 130
