@@ -24,7 +24,11 @@ SHORT = dataclasses.replace(env_preset("default"), time_limit=3.0)
 
 
 class _Sb3Collection(PPO):
-    """SB3's PPO (its own collect_rollouts) with EncodedPPO's fused Adam."""
+    """SB3's PPO (its own collect_rollouts) with EncodedPPO's fused Adam; takes
+    ``update_threads`` as EncodedPPO does (the test runs on one thread throughout)."""
+
+    def __init__(self, *args, update_threads=None, **kwargs):
+        super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
         super()._setup_model()

@@ -41,7 +41,6 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.utils import set_random_seed
 
 from planners.ppo.features import GROUND_MARGIN, LidarActorCriticPolicy, LidarGoalExtractor
-from train import rollout
 from train.buffers import EncodedRolloutBuffer
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
 from train.envs import make_training_vec_env, training_config
@@ -101,10 +100,9 @@ def build_model(
     same hyperparameters, same math."""
     architecture = policy_kwargs(hp, config)
     extractor = architecture["features_extractor_kwargs"]
-    cls = algorithm(legacy)
     # The pipeline before issue 13 ran its update on hp.torch_threads like its collection.
-    threads = {"update_threads": hp.update_threads} if issubclass(cls, rollout.EncodedPPO) else {}
-    return cls(
+    threads = {} if legacy else {"update_threads": hp.update_threads}
+    return algorithm(legacy)(
         LidarActorCriticPolicy,
         env,
         rollout_buffer_class=EncodedRolloutBuffer,

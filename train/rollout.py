@@ -111,10 +111,8 @@ class EncodedPPO(PPO):
 
     def train(self) -> None:
         threads = torch.get_num_threads()
-        # getattr: a model loaded from a file saved before this attribute existed.
-        update_threads = getattr(self, "update_threads", None)
-        if update_threads is not None:
-            torch.set_num_threads(update_threads)
+        if self.update_threads is not None:
+            torch.set_num_threads(self.update_threads)
         try:
             with unchecked_distributions():
                 super().train()
