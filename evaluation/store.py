@@ -41,6 +41,7 @@ TASK_COLUMNS: tuple[str, ...] = (
     "spl",
     "time_score",
     "speed_error",
+    "slow_share",
 )
 """Measured on the true forest (never seen by a pilot): see :mod:`evaluation.measurement.task`."""
 METRIC_COLUMNS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(EpisodeMetrics))
@@ -48,7 +49,7 @@ MEASURED_COLUMNS: tuple[str, ...] = (*TASK_COLUMNS, *METRIC_COLUMNS)
 """Every column an errored episode leaves empty."""
 COLUMNS: tuple[str, ...] = (*KEY_COLUMNS, *CELL_COLUMNS, *MEASURED_COLUMNS, "error")
 COMPUTE_COLUMNS: tuple[str, ...] = ("compute_ms_mean", "compute_ms_p99")
-ADDED_COLUMNS: tuple[str, ...] = ("tilt_limit_share",)
+ADDED_COLUMNS: tuple[str, ...] = ("tilt_limit_share", "slow_share")
 """Metric columns added since episodes.csv last changed shape: a file without them still
 resumes (its rows read them as NaN, unknown) and is rewritten with every column."""
 """Wall-clock columns: they differ between runs; every other column is reproducible."""
@@ -112,8 +113,9 @@ class EpisodeLog:
         with self.path.open(newline="") as handle:
             reader = csv.DictReader(handle)
             header = tuple(reader.fieldnames or ())
-            before = tuple(c for c in COLUMNS if c not in ADDED_COLUMNS)
-            if header not in (COLUMNS, before):
+            missing = set(COLUMNS) - set(header)
+            in_order = tuple(c for c in COLUMNS if c not in missing)
+            if header != in_order or not missing <= set(ADDED_COLUMNS):
                 raise ValueError(
                     f"{self.path} has columns {list(header)}, expected {list(COLUMNS)}: it was "
                     "written by another version of the evaluation. Move it away, or run "

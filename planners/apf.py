@@ -73,6 +73,7 @@ from planners.base import Observation, dataclass_field_names, split_options, tar
 from planners.blind_sector import BlindSectorMonitor, yaw_to_see_ahead
 from planners.control import AttitudeThrustController
 from planners.disturbance import DisturbanceObserver
+from planners.stopping import TRUSTED_RANGE, StoppingModel
 from uav_nav_gym.actions import command_to_action
 from uav_nav_gym.dynamics import rotation_from_quaternion, yaw_from_quaternion
 from uav_nav_gym.spec import VehicleSpec
@@ -106,6 +107,13 @@ class ApfParameters:
         persistence_distance: a return near the vehicle repels (and slows it) only if the
             previous scan had a return within this distance of it, world frame [m]; one
             seen in a single scan (rain, dust) is ignored (0 turns the filter off).
+        ground_margin: returns less than this above the flight volume's floor are the
+            ground [m], left out (0, the default, keeps them: at speed the body-fixed
+            lidar, pitched forward, sees the ground ahead, and its push slows the field;
+            on tuning seeds 1000-1009 at 4 m/s and 0.2 trees/m^2 leaving it out (0.2 m)
+            took the APF from 6 to 2 of 10 flights).
+        corridor_margin: the safe speed's corridor is the vehicle radius plus this wide on
+            each side of the line of travel [m].
     """
 
     cruise_speed: float = 1.0
@@ -122,6 +130,8 @@ class ApfParameters:
     slowdown_distance: float = 0.5
     slowdown_floor: float = 0.5
     persistence_distance: float = 0.2
+    ground_margin: float = 0.0
+    corridor_margin: float = 0.1
 
     def __post_init__(self) -> None:
         for name in dataclass_field_names(type(self)):
@@ -155,19 +165,21 @@ class ApfPolicy:
         "adapt_to_speed",
         "estimate_disturbance",
         "blind_sector_yaw",
+        "safe_speed",
     )
 
     def __init__(self, spec: VehicleSpec, **options: Any) -> None:
         self.parameters: ApfParameters
-        self.parameters, extra = split_options(
-            ApfParameters, options, ("adapt_to_speed", "estimate_disturbance", "blind_sector_yaw")
-        )
-        for flag in ("adapt_to_speed", "estimate_disturbance", "blind_sector_yaw"):
+        flags = ("adapt_to_speed", "estimate_disturbance", "blind_sector_yaw", "safe_speed")
+        self.parameters, extra = split_options(ApfParameters, options, flags)
+        for flag in flags:
             if not isinstance(extra.get(flag, True), bool):
                 raise ValueError(f"{flag}={extra[flag]!r} is invalid: expected True or False.")
         self.adapt_to_speed = extra.get("adapt_to_speed", True)
         self.estimate_disturbance = extra.get("estimate_disturbance", True)
         self.blind_sector_yaw = extra.get("blind_sector_yaw", True)
+        self.safe_speed = extra.get("safe_speed", True)
+        self.stopping = StoppingModel.for_vehicle(spec)
         self.observer = DisturbanceObserver(spec)
         self.blind_sector = BlindSectorMonitor(spec.lidar.azimuth_bins)
         self._options = {k: v for k, v in options.items() if k not in extra}
@@ -181,6 +193,8 @@ class ApfPolicy:
         # World-frame returns near the vehicle in the previous scan (the persistence filter).
         self._previous_returns: np.ndarray | None = None
         self._ignored = 0
+        # This scan's world-frame returns that may act (ground and passing ones left out).
+        self._returns = np.zeros((0, 3))
         self.diagnostics: dict[str, Any] = {}
 
     def reset(self, seed: int | None = None) -> None:
@@ -232,6 +246,15 @@ class ApfPolicy:
         desired = attraction + repulsion
         if p.slowdown_distance > 0:
             speed *= min(1.0, max(p.slowdown_floor, closest / p.slowdown_distance))
+        free = self._free_ahead(obs, position) if self.safe_speed else math.inf
+        if math.isfinite(free):
+            # The pull toward the goal slows to the safe speed; the push away from the
+            # trunks does not (capping it too would steer the vehicle less, not slower).
+            estimate = self.observer.estimate if self.estimate_disturbance else np.zeros(3)
+            safe = self.stopping.safe_speed(free, float(np.hypot(*estimate[:2])))
+            pull = float(np.linalg.norm(attraction))
+            if pull > safe:
+                desired = desired - attraction * (1.0 - safe / pull)
         norm = float(np.linalg.norm(desired))
         if norm > speed:
             desired *= speed / norm
@@ -240,8 +263,32 @@ class ApfPolicy:
             "repulsion": repulsion,
             "desired_velocity": desired,
             "ignored_returns": self._ignored,
+            "free_distance": free,
         }
         return desired
+
+    def _free_ahead(self, obs: Observation, position: np.ndarray) -> float:
+        """How far ahead [m], along the horizontal velocity, the vehicle has seen free
+        space in this scan (inf when all but still): to the nearest (persistent, not
+        ground) return in the corridor of half-width radius + ``corridor_margin`` around
+        the line of travel, and at most :data:`~planners.stopping.TRUSTED_RANGE`, the
+        range an empty beam is trusted to; less the vehicle radius."""
+        velocity = np.asarray(obs["velocity"], dtype=np.float64)[:2]
+        speed = float(np.linalg.norm(velocity))
+        if speed < 0.1:
+            return math.inf
+        heading = velocity / speed
+        seen = min(TRUSTED_RANGE, self.spec.lidar.max_range)
+        points = self._returns
+        if len(points):
+            offset = points[:, :2] - position[:2]
+            along = offset @ heading
+            across = np.abs(offset @ np.array([-heading[1], heading[0]]))
+            width = self.spec.radius + self.episode_parameters.corridor_margin
+            ahead = (along > 0.0) & (across < width)
+            if ahead.any():
+                seen = min(seen, float(along[ahead].min()))
+        return seen - self.spec.radius
 
     def _repulsion(
         self, obs: Observation, position: np.ndarray, to_goal: np.ndarray
@@ -250,11 +297,16 @@ class ApfPolicy:
         surface [m] (inf without returns)."""
         p = self.episode_parameters
         hits = np.asarray(obs["hits"]) > 0.5
+        self._returns = np.zeros((0, 3))
         if not np.any(hits):
             self._previous_returns = np.zeros((0, 3))
             return np.zeros(3), math.inf
         rotation = rotation_from_quaternion(obs["attitude"])
         points = np.asarray(obs["points"], dtype=np.float64)[hits] @ rotation.T + position
+        points = points[points[:, 2] >= self.spec.flight_volume_low[2] + p.ground_margin]
+        if len(points) == 0:
+            self._previous_returns = np.zeros((0, 3))
+            return np.zeros(3), math.inf
         away = position - points
         centre_distance = np.linalg.norm(away, axis=1)
         rho = np.maximum(centre_distance - self.spec.radius, p.min_distance)
@@ -264,6 +316,7 @@ class ApfPolicy:
             )
             if len(rho) == 0:
                 return np.zeros(3), math.inf
+        self._returns = points
         closest = float(rho.min())
         near = rho < p.influence_distance
         if not np.any(near):

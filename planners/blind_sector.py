@@ -70,7 +70,16 @@ class BlindSectorMonitor:
         self._returned = np.zeros(self.bins, dtype=np.bool_)
         self._scans = 0
         self._bin_of_beam: np.ndarray | None = None
+        self._blind = np.zeros(self.bins, dtype=np.bool_)
         self.centre: float | None = None
+
+    @property
+    def blind_beams(self) -> np.ndarray:
+        """(N,) bool: the beams of the last scan that lie in the blind sector (all False
+        before a verdict, or without one)."""
+        if self._bin_of_beam is None:
+            return np.zeros(0, dtype=np.bool_)
+        return self._blind[self._bin_of_beam]
 
     def update(self, obs: Observation) -> float | None:
         """Fold in one scan; the blind sector's centre azimuth [rad], body frame (None if
@@ -88,6 +97,7 @@ class BlindSectorMonitor:
         return self.centre
 
     def _blind_centre(self) -> float | None:
+        self._blind[:] = False
         silent = ~self._returned
         if silent.all() or not silent.any():
             return None
@@ -103,6 +113,7 @@ class BlindSectorMonitor:
         p = self.parameters
         if not (p.min_width <= width <= p.max_width):
             return None
+        self._blind[order[best_end - best_length + 1 : best_end + 1]] = True
         middle = order[best_end] - (best_length - 1) / 2.0
         return ((middle + 0.5) * 2.0 * math.pi / self.bins) % (2.0 * math.pi)
 

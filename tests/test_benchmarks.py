@@ -96,6 +96,13 @@ def test_bench_mpc_prints_the_ladder(capsys) -> None:
     assert "over (1) finite differences + cold start + scipy.optimize.minimize" in out
 
 
+def test_bench_safe_speed_prints_both_variants() -> None:
+    out = _run("bench_safe_speed.py", "--seeds", "1000", "--rounds", "1", "--max-steps", "15")
+    assert "MPC, safe speed (this checkout)" in out
+    assert "MPC, safe_speed=False (this checkout)" in out
+    assert "the safe speed alone" in out
+
+
 def test_bench_mpc_solver_prints_the_ladder() -> None:
     out = _run("bench_mpc_solver.py", "--steps", "6", "--fd-every", "2", "--repeats", "1")
     for row in LADDER_ROWS:

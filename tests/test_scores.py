@@ -38,6 +38,16 @@ def test_time_score_rows():
     assert time_score(np.bool_(True), 12.0, 4.0, 6.0) == pytest.approx(0.5)
 
 
+def test_slow_share_counts_the_steps_below_80_percent_of_the_command():
+    from evaluation.measurement.scores import slow_share
+
+    assert slow_share([0.0, 1.0, 2.0, 1.6, 1.59], 2.0) == pytest.approx(3 / 5)
+    assert slow_share([1.0, 1.0], 1.0) == 0.0
+    assert math.isnan(slow_share([], 1.0))
+    with pytest.raises(ValueError, match="fraction"):
+        slow_share([1.0], 1.0, fraction=0.0)
+
+
 def test_speed_error_rows():
     assert speed_error([1.0, 2.0, 3.0], 2.0) == pytest.approx(2.0 / 3.0)
     assert speed_error(np.full(10, 1.5), 1.5) == 0.0

@@ -46,6 +46,14 @@ def test_a_file_without_the_added_columns_resumes_and_is_rewritten_with_them(tmp
         assert tuple(csv.DictReader(handle).fieldnames or ()) == COLUMNS
 
 
+def test_a_file_from_before_the_newest_added_column_resumes(tmp_path):
+    # Written with tilt_limit_share but before slow_share existed (release 0.3.0).
+    path = tmp_path / "episodes.csv"
+    _write(path, tuple(c for c in COLUMNS if c != "slow_share"), VALUES)
+    (row,) = EpisodeLog(path, resume=True).rows()
+    assert row["tilt_limit_share"] == 1.0 and math.isnan(row["slow_share"])
+
+
 def test_a_file_of_another_shape_is_refused_with_the_way_out(tmp_path):
     path = tmp_path / "episodes.csv"
     _write(path, COLUMNS[:-3], VALUES)

@@ -8,7 +8,10 @@ the true forest, :mod:`evaluation.measurement.optimal_path`).
   ``T* = d_star / target_speed``, the time of the shortest path flown at the commanded
   speed; in [0, 1]. Flying faster than commanded does not score above 1.
 - ``speed_error``: mean ``|flown speed - commanded speed|`` over the control steps given
-  [m/s].
+  [m/s];
+- ``slow_share``: the share of those steps flown below 80% of the commanded speed, in
+  [0, 1] (a pilot that slows because it cannot see far enough says so here; take-off and
+  the final approach count too, so a perfect pilot scores a little above 0).
 
 Conventions for the edge cases (so a summary can average the scores over all episodes,
 a failure scoring 0):
@@ -27,7 +30,10 @@ import math
 
 import numpy as np
 
-__all__ = ["speed_error", "spl", "time_score"]
+__all__ = ["SLOW_FRACTION", "slow_share", "speed_error", "spl", "time_score"]
+
+SLOW_FRACTION = 0.8
+"""``slow_share`` counts the steps below this fraction of the commanded speed."""
 
 
 def spl(success: bool, d_star: float, path_length: float) -> float:
@@ -119,3 +125,23 @@ def _require_length(value: float, name: str) -> None:
         raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0.")
     if value < 0:
         raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0.")
+
+
+def slow_share(speeds, target_speed: float, fraction: float = SLOW_FRACTION) -> float:
+    """Share of the control steps flown below ``fraction`` of the commanded speed.
+
+    Args:
+        speeds: (K,) flown speed ``|v|`` at each control step [m/s] (as :func:`speed_error`).
+        target_speed: the commanded speed [m/s], > 0.
+        fraction: the threshold as a fraction of ``target_speed`` (default 0.8).
+
+    Returns:
+        ``mean(speeds < fraction * target_speed)`` in [0, 1]; NaN when no step is given.
+    """
+    speed_error(speeds, target_speed)  # the same validation
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"fraction={fraction!r} is invalid: expected a share in (0, 1].")
+    v = np.asarray(speeds, dtype=np.float64).reshape(-1)
+    if v.size == 0:
+        return math.nan
+    return float(np.mean(v < fraction * float(target_speed)))

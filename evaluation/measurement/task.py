@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.measurement.optimal_path import optimal_path
-from evaluation.measurement.scores import speed_error, spl, time_score
+from evaluation.measurement.scores import slow_share, speed_error, spl, time_score
 from uav_nav_gym.config import EnvConfig
 
 
@@ -50,4 +50,5 @@ def task_measures(
         "spl": float(spl(success, path.d_star, metrics.path_length)),
         "time_score": float(time_score(success, path.d_star, target_speed, metrics.motion_time)),
         "speed_error": float(speed_error(speeds, target_speed)),
+        "slow_share": float(slow_share(speeds, target_speed)),
     }

@@ -50,7 +50,7 @@ FLIGHT_METRICS: tuple[str, ...] = (
 )
 SCORE_METRICS: tuple[str, ...] = ("spl", "time_score")
 """Means over every episode (a failure scores 0)."""
-FLOWN_METRICS: tuple[str, ...] = ("speed_error",)
+FLOWN_METRICS: tuple[str, ...] = ("speed_error", "slow_share")
 """Means over every episode that flew (did not raise)."""
 TASK_FIGURES: tuple[str, ...] = ("d_star", "tortuosity", "narrowest_gap", "traversability")
 """Properties of the forests themselves (the same for every planner on a seed)."""
@@ -64,6 +64,7 @@ UNITS: dict[str, str] = {
     "spl": "",
     "time_score": "",
     "speed_error": "m/s",
+    "slow_share": "",
 }
 # Bui et al. 2024, Table I (their forest; our `paper` preset rebuilds its parameters).
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
@@ -105,6 +106,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("speed_mean", "speed mean [m/s]*", 2),
     Column("speed_std", "speed std [m/s]*", 2),
     Column("speed_error", "speed error [m/s]", 2),
+    Column("slow_share", "below 80% of v [%]", 0, percent=True),
     Column("jerk_integral", "jerk [m²/s⁵]*", 1),
     Column("min_clearance", "min clearance [m]*", 2),
     Column("spl", "SPL", 3, interval=True),
@@ -506,7 +508,12 @@ def markdown(summary: Mapping[str, Any]) -> str:
         "",
     ]
     if is_grid(summary):
-        for key, title in (("success_rate", "Success % [Wilson 95%]"), ("spl", "SPL")):
+        for key, title in (
+            ("success_rate", "Success % [Wilson 95%]"),
+            ("spl", "SPL"),
+            ("speed_error", "Speed error [m/s]"),
+            ("slow_share", "Share of the flight below 80% of the commanded speed [%]"),
+        ):
             column = next(c for c in COLUMNS if c.key == key)
             headers, rows = grid_rows(summary, key, column)
             lines += [f"## {title}, per cell", ""]

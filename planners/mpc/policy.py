@@ -6,10 +6,13 @@ Each control step, from the observation and the vehicle spec only:
    and position and are integrated, once per scan, into a probabilistic voxel grid
    (:mod:`planners.mpc.voxel_map`: log-odds, returns raise a cell, every beam carves the
    cells it passed, so one spurious return never blocks a path) inflated by the vehicle
-   radius plus a margin. Only occupied cells block; unknown space counts as free. The grid
-   spans the flight volume horizontally and the altitudes from the start to the goal
-   +-``altitude_band`` vertically (coarser than ``resolution`` only if the flight volume
-   is too large for a dense grid). An occupied voxel blocks its whole column: the lidar
+   radius plus a margin. Only occupied cells block the path search; unknown space is told
+   from space seen free, for the safe speed (step 3). The grid spans the flight volume
+   horizontally and vertically from ``ground_margin`` above the ground (returns below are
+   the ground) to the higher of the start and goal altitudes + ``altitude_band`` (coarser
+   than ``resolution`` only if the flight volume is too large for a dense grid): the lidar
+   is body-fixed, so at speed, pitched forward, it meets the trunks ahead below the flight
+   altitude. An occupied voxel blocks its whole column: the lidar
    (+-15 degrees) sees only a band of each trunk, and diving under or climbing over the
    part it has seen would plan through trunk it has not. Memory is bounded by those
    extents, however long the flight.
@@ -20,17 +23,40 @@ Each control step, from the observation and the vehicle spec only:
    goal's, and every waypoint's height is set to the goal's altitude. Unlike the paper's
    3D JPS, it never plans over or under an obstacle. Re-run every ``replan_every`` steps,
    whenever the current path crosses newly occupied columns, and whenever there is no path
-   yet.
-3. **Local reference**: ``P`` points along the path at spacing ``v_ref * tau``.
-4. **Optimisation** (:mod:`planners.mpc.problem`): eqs. (4)-(9) over the linear
+   yet, and whenever the path ahead of the vehicle (sampled every half cell from its
+   projection on the path) crosses a blocked column.
+3. **Safe speed** (``safe_speed``, issue 24): the plan the vehicle commits to must be able
+   to stop inside space it has seen. The *free distance* is the shortest of: along the
+   path, to the first column that is blocked or never seen
+   (:meth:`~planners.mpc.voxel_map.VoxelMap.columns_seen`); along the straight line of
+   the horizontal velocity (the line a stop brakes along), to the first column never seen
+   and to the first occupied column the vehicle's disk would touch. Never-seen space
+   counts from the vehicle's front (its radius is subtracted). The speed is then
+   ``min(v_ref, v_safe)``, with ``v_safe`` the largest speed from which
+   :class:`~planners.stopping.StoppingModel` (one period of reaction plus the attitude lag,
+   a ramp at the plan's jerk bound to the tilt limit's deceleration less the estimated
+   disturbance, and the drag) stops within the free distance. Rule chosen: space *seen
+   free* rather than "not yet contradicted within range", because the lidar is body-fixed
+   and pitched at speed, so a direction it has not swept is not known to be empty.
+   Assumptions: the world is static, an obstacle within range in a swept direction is hit
+   by a beam (the beam gap, ``r dphi``, is narrower than the thinnest trunk), and the plan
+   tracks its reference speed; the speed caps the reference and the speed term of the
+   cost, which the SLSQP trades softly, so it is a guarantee on the reference, and the
+   flown stop is what the tests check (``tests/test_safe_speed.py``).
+4. **Local reference**: ``P`` points along the path at spacing ``v * tau`` (``v`` the
+   speed of step 3).
+5. **Optimisation** (:mod:`planners.mpc.problem`): eqs. (4)-(9) over the linear
    jerk-input model with drag, SLSQP with analytic gradients, warm-started from the
    previous plan shifted by one step; the collision term uses the observed (raw, not
    inflated) voxels near the vehicle.
-5. **Control** (:mod:`planners.control`): the plan's first interval (mean acceleration of
+6. **Control** (:mod:`planners.control`): the plan's first interval (mean acceleration of
    the model, ``a - D v + d``) becomes a thrust/attitude command; yaw is held.
 
 With ``probabilistic_map=False`` (the default with ``settings="paper"``) every return is
-inserted as an obstacle for good, as in the paper's grid. With ``blind_sector_yaw`` (the
+inserted as an obstacle for good, as in the paper's grid, and there is no safe speed.
+A beam without a return carves free space unless it lies in the dead sector the
+:class:`~planners.blind_sector.BlindSectorMonitor` has found (before its verdict every
+beam is trusted: in open space most beams never return). With ``blind_sector_yaw`` (the
 default with ``settings="tuned"``) the held yaw turns a dead lidar sector, found by
 :class:`~planners.blind_sector.BlindSectorMonitor`, away from the goal's direction when it
 faces forward.
@@ -51,7 +77,6 @@ to one thread (threadpoolctl).
 from __future__ import annotations
 
 import functools
-import itertools
 import logging
 import math
 import time
@@ -70,6 +95,7 @@ from planners.disturbance import DisturbanceObserver
 from planners.mpc.jps import jps_search, line_is_free
 from planners.mpc.problem import ACCELERATION, MpcParameters, MpcSolution, MpcSolver
 from planners.mpc.voxel_map import OccupancyParameters, VoxelMap
+from planners.stopping import StoppingModel
 from uav_nav_gym.actions import command_to_action
 from uav_nav_gym.dynamics import rotation_from_quaternion, yaw_from_quaternion
 from uav_nav_gym.spec import VehicleSpec
@@ -89,6 +115,16 @@ class MpcPlannerParameters:
         replan_every: JPS is re-run at least every this many steps.
         obstacle_radius: observed voxels within this distance of the vehicle enter the
             collision cost [m] (the horizon covers at most v_max * P * tau = 4 m).
+        ground_margin: the grid starts this far above the flight volume's floor (the
+            ground); returns below it are the ground and left out [m].
+        stop_margin: the safe speed's stop keeps this much clearance beyond the vehicle's
+            radius from an occupied column along the line of travel [m].
+        steering_reserve: the share of the tilt limit's horizontal acceleration the safe
+            speed keeps free of the drag at cruise, for steering: it cruises at most at
+            ``sqrt((1 - reserve) g tan(max_tilt) / k)`` (3.3 m/s for this vehicle with
+            0.2; without a reserve, at 3.7 m/s, it flies at the tilt limit and cannot turn
+            without slowing first), while an occupied column lies within lidar range
+            ahead. Must be < 1.
     """
 
     resolution: float = 0.1
@@ -96,13 +132,26 @@ class MpcPlannerParameters:
     altitude_band: float = 0.6
     replan_every: int = 5
     obstacle_radius: float = 2.5
+    ground_margin: float = 0.2
+    stop_margin: float = 0.0
+    steering_reserve: float = 0.2
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{f.name}={value!r} is invalid: expected a finite value > 0.")
+            floor_ok = value >= 0 if f.name in _MARGINS else value > 0
+            if not (math.isfinite(value) and floor_ok):
+                bound = ">= 0" if f.name in _MARGINS else "> 0"
+                raise ValueError(f"{f.name}={value!r} is invalid: expected a finite value {bound}.")
+        if not self.steering_reserve < 1.0:
+            raise ValueError(
+                f"steering_reserve={self.steering_reserve!r} is invalid: expected a share in "
+                "[0, 1) of the tilt limit's acceleration (0 keeps none for steering)."
+            )
 
+
+# MpcPlannerParameters fields that may be 0 (the rest must be > 0).
+_MARGINS = ("ground_margin", "stop_margin", "steering_reserve")
 
 Settings = Literal["tuned", "paper"]
 """Which values the options not given explicitly take (see :class:`MpcPolicy`)."""
@@ -178,8 +227,10 @@ class MpcPolicy:
     Every other option given explicitly overrides the settings.
 
     ``estimate_disturbance`` (offset-free prediction and compensation of the estimated
-    external acceleration) and ``probabilistic_map`` (the log-odds map) are on with
-    ``settings="tuned"`` and off with ``settings="paper"`` unless given.
+    external acceleration), ``probabilistic_map`` (the log-odds map), ``blind_sector_yaw``
+    and ``safe_speed`` (the speed from which it can stop inside seen space; needs the
+    log-odds map) are on with ``settings="tuned"`` and off with ``settings="paper"``
+    unless given. ``diagnostics`` reports ``free_distance`` [m] and ``safe_speed`` [m/s].
     """
 
     name = "mpc"
@@ -189,6 +240,7 @@ class MpcPolicy:
         "estimate_disturbance",
         "probabilistic_map",
         "blind_sector_yaw",
+        "safe_speed",
         *_PLANNER_FIELDS,
         *_SOLVER_FIELDS,
     )
@@ -202,6 +254,7 @@ class MpcPolicy:
         estimate_disturbance: bool | None = None,
         probabilistic_map: bool | None = None,
         blind_sector_yaw: bool | None = None,
+        safe_speed: bool | None = None,
         **options: Any,
     ) -> None:
         unknown = sorted(set(options) - set(self.OPTIONS))
@@ -223,6 +276,7 @@ class MpcPolicy:
             ("estimate_disturbance", estimate_disturbance),
             ("probabilistic_map", probabilistic_map),
             ("blind_sector_yaw", blind_sector_yaw),
+            ("safe_speed", safe_speed),
         ):
             if value not in (None, True, False):
                 raise ValueError(
@@ -241,6 +295,13 @@ class MpcPolicy:
         self.blind_sector_yaw = (
             settings == "tuned" if blind_sector_yaw is None else blind_sector_yaw
         )
+        self.safe_speed = settings == "tuned" if safe_speed is None else safe_speed
+        if self.safe_speed and not self.probabilistic_map:
+            raise ValueError(
+                "safe_speed=True needs probabilistic_map=True: the safe speed keeps every plan "
+                "able to stop inside space the log-odds map has seen, and the paper's map "
+                "(probabilistic_map=False) never tells seen space from unknown."
+            )
         self.observer = DisturbanceObserver(spec)
         self.blind_sector = BlindSectorMonitor(spec.lidar.azimuth_bins)
         self._options = dict(options)
@@ -249,6 +310,7 @@ class MpcPolicy:
         self._solvers: dict[MpcParameters, MpcSolver] = {self.parameters: self.solver}
         _load_kernels()
         self.controller = AttitudeThrustController(spec)
+        self.stopping = StoppingModel.for_vehicle(spec, jerk=self.parameters.max_jerk)
         self._map: VoxelMap | None = None
         self._searched = False
         self._columns: np.ndarray | None = None
@@ -311,6 +373,9 @@ class MpcPolicy:
             self.solver = self._solvers[parameters]
             self.parameters = parameters
         self.planner = planner
+        self.stopping = StoppingModel.for_vehicle(
+            self.spec, jerk=parameters.max_jerk, max_speed=max(8.0, parameters.max_speed)
+        )
         self._episode_started = True
 
     # ------------------------------------------------------------------ Policy
@@ -336,9 +401,9 @@ class MpcPolicy:
         if not self._episode_started:
             self._start_episode(obs)
         disturbance = self.observer.update(obs) if self.estimate_disturbance else None
+        blind = self.blind_sector.update(obs)
         self.update_map(obs)
         if self.blind_sector_yaw:
-            blind = self.blind_sector.update(obs)
             heading = math.atan2(goal[1] - position[1], goal[0] - position[0])
             self._yaw = yaw_to_see_ahead(blind, self._yaw, heading)
         voxels = self._map
@@ -346,10 +411,11 @@ class MpcPolicy:
         map_time = time.perf_counter()
         replanned = self._update_path(position, goal)
         plan_time = time.perf_counter()
-        reference = self._local_reference(position, goal)
         obstacles = voxels.occupied_points(position, self.planner.obstacle_radius)
         if self.parameters.obstacle_shape == "column":
             obstacles = _as_columns(obstacles, position, voxels.resolution)
+        free_distance, speed = self._safe_speed(position, velocity, disturbance, obstacles)
+        reference = self._local_reference(position, goal, speed)
         x0 = np.zeros(9)
         x0[0:3] = position
         x0[3:6] = velocity
@@ -367,7 +433,14 @@ class MpcPolicy:
             self._planned_disturbance = disturbance
         warm = self.solver.shifted(self._previous) if self._previous is not None else None
         with _blas_controller().limit(limits=1, user_api="blas"):
-            solution = self.solver.solve(x0, reference, obstacles, warm, disturbance=disturbance)
+            solution = self.solver.solve(
+                x0,
+                reference,
+                obstacles,
+                warm,
+                disturbance=disturbance,
+                speed_target=speed if speed < self.parameters.reference_speed else None,
+            )
         self._previous = solution
         action = self._track(obs, x0, solution, disturbance)
         self.observer.record(action)
@@ -386,6 +459,8 @@ class MpcPolicy:
             "jps_time_s": plan_time - map_time,
             "decision_time_s": finished - started,
             "disturbance": self.observer.estimate.copy(),
+            "free_distance": free_distance,
+            "safe_speed": speed,
         }
         return action
 
@@ -412,10 +487,15 @@ class MpcPolicy:
             hits = np.asarray(obs["hits"]) > 0.5
             if self._beam_returned is None or self._beam_returned.shape != hits.shape:
                 self._beam_returned = np.zeros(hits.shape, dtype=np.bool_)
-            # A beam carves empty space only once it has returned in this flight: a dead
-            # sector never returns, and must not erase the trunks it cannot see.
+            # A beam without a return carves empty space unless it lies in the dead sector
+            # the monitor has found (a dead sector never returns, and must not erase the
+            # trunks it cannot see); a beam that has returned in this flight is alive.
+            # Before a verdict every beam is trusted: in open space most beams never
+            # return, and space they cannot carve would stay unknown.
             self._beam_returned |= hits
-            voxels.integrate_scan(position, beams, hits, self._beam_returned)
+            blind = self.blind_sector.blind_beams
+            trusted = self._beam_returned | ~blind if blind.shape == hits.shape else None
+            voxels.integrate_scan(position, beams, hits, trusted)
         else:
             # Without the log-odds map (settings="paper"), every return is an obstacle for
             # good; a subclass that supplies its own map points (the privileged oracle's
@@ -440,7 +520,11 @@ class MpcPolicy:
         low = np.array(self.spec.flight_volume_low, dtype=np.float64)
         high = np.array(self.spec.flight_volume_high, dtype=np.float64)
         band = self.planner.altitude_band
-        low[2] = max(low[2], min(position[2], goal[2]) - band)
+        # Down to just above the ground: the lidar is body-fixed, so at speed (pitched
+        # forward by up to the tilt limit) its beams meet the trunks ahead below the
+        # flight altitude; clipping the grid at altitude - band hid every trunk until
+        # ~1 m away at 4 m/s. Ground returns (below ground_margin) are left out.
+        low[2] = low[2] + self.planner.ground_margin
         high[2] = min(high[2], max(position[2], goal[2]) + band)
         resolution = self.planner.resolution
         cells = float(np.prod((high - low) / resolution))
@@ -474,7 +558,7 @@ class MpcPolicy:
         due = self._steps_since_plan >= self.planner.replan_every
         # After a failed search, retry only when due: proving that no path exists can
         # cost a whole-region search (~1 s when the map is cut in two by a wall).
-        broken = not self._searched if self._path is None else not self._path_is_free()
+        broken = not self._searched if self._path is None else not self._path_is_free(position)
         stale = due or broken
         if not stale:
             return False
@@ -502,25 +586,161 @@ class MpcPolicy:
         cell[2] = layer
         return cell
 
-    def _path_is_free(self) -> bool:
-        """Whether the path's interior segments still avoid every inflated column (checked
-        on the (X, Y, 1) column view: no copy of the grid on steps that do not replan)."""
-        assert self._path is not None and self._columns is not None
-        columns = self._columns[:, :, None]
-        cells = [self._planning_cell(p, layer=0) for p in self._path]
-        return all(
-            line_is_free(columns, tuple(a), tuple(b)) for a, b in itertools.pairwise(cells[1:-1])
-        )
+    def _path_is_free(self, position: np.ndarray) -> bool:
+        """Whether the path ahead of the vehicle still avoids every inflated column.
 
-    def _local_reference(self, position: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """(P, 3) points at spacing v_ref * tau along the path [m].
+        Sampled every half cell from the vehicle's projection on the path to its end
+        (:meth:`_path_ahead`), so the segment the vehicle is on is checked too. A blocked
+        run at either end is not a blockage: the vehicle (or the goal) may lie within the
+        inflation of a trunk it is passing, and JPS starts (ends) at the nearest free cell.
+        """
+        assert self._map is not None
+        _, samples = self._path_ahead(position, math.inf)
+        if len(samples) < 3:
+            return True
+        blocked = self._map.columns_blocked(samples)
+        free = np.flatnonzero(~blocked)
+        if len(free) == 0:
+            return True
+        return not blocked[free[0] : free[-1] + 1].any()
+
+    def _path_ahead(self, position: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+        """(K,) arc lengths [m] from the vehicle's projection on the path, every half cell
+        up to ``length`` or the path's end, and the (K, 2) horizontal points there [m]."""
+        assert self._path is not None and self._map is not None
+        path = self._path
+        lengths = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1)
+        cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+        start = _arc_length_of_projection(path, cumulative, position)
+        end = min(start + length, cumulative[-1])
+        offsets = np.arange(0.0, max(end - start, 0.0), 0.5 * self._map.resolution)
+        samples = np.stack(
+            [np.interp(start + offsets, cumulative, path[:, i]) for i in range(2)], axis=1
+        )
+        return offsets, samples
+
+    def _safe_speed(
+        self,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        disturbance: np.ndarray | None,
+        obstacles: np.ndarray,
+    ) -> tuple[float, float]:
+        """(free distance [m], speed [m/s]): how far along the path the vehicle has seen
+        free space, and the speed it may plan at (``v_ref``, or less where it could not
+        stop inside that space; :mod:`planners.stopping`).
+
+        The path is sampled every half cell from the vehicle's projection on it; the free
+        distance ends at the first sample whose column is blocked or has never been seen
+        (:meth:`~planners.mpc.voxel_map.VoxelMap.columns_seen`), less the vehicle's radius
+        (its front must stay in seen space too). A path that ends (at the goal) first is
+        free to its end; only samples up to the stopping distance at ``v_ref`` matter.
+        Without ``safe_speed``, with a map from elsewhere (the privileged oracle's, which
+        has no unknown space) or without a path (the plan then holds position anyway):
+        ``(inf, v_ref)``.
+        """
+        speed = self.parameters.reference_speed
+        lidar_map = type(self)._map_points is MpcPolicy._map_points
+        if not self.safe_speed or not lidar_map or self._path is None or self._map is None:
+            return math.inf, speed
+        push = 0.0 if disturbance is None else float(np.hypot(disturbance[0], disturbance[1]))
+        fastest = max(speed, float(np.linalg.norm(velocity)))
+        reach = self.stopping.distance(fastest) + self._map.resolution + self.spec.radius
+        along_path = self._free_along(*self._path_ahead(position, reach))
+        along_ray = min(
+            self._free_along(*self._ray_ahead(position, velocity, reach), blocking=False),
+            self._clear_along_velocity(position, velocity, obstacles),
+        )
+        free = min(along_path, along_ray)
+        if self._obstacle_ahead(position, velocity, obstacles):
+            speed = min(speed, self.stopping.cruise_limit(self.planner.steering_reserve))
+        if not math.isfinite(free):
+            return math.inf, speed
+        return free, min(speed, self.stopping.safe_speed(free, push))
+
+    def _obstacle_ahead(
+        self, position: np.ndarray, velocity: np.ndarray, obstacles: np.ndarray
+    ) -> bool:
+        """Whether an occupied column lies within lidar range ahead of the vehicle (in the
+        half-plane its horizontal velocity points into): then there may be something to
+        steer around, and the steering reserve applies."""
+        if len(obstacles) == 0:
+            return False
+        offset = obstacles[:, :2] - position[:2]
+        near = np.einsum("ij,ij->i", offset, offset) < self.spec.lidar.max_range**2
+        return bool(np.any(near & (offset @ np.asarray(velocity[:2]) >= 0.0)))
+
+    def _clear_along_velocity(
+        self, position: np.ndarray, velocity: np.ndarray, obstacles: np.ndarray
+    ) -> float:
+        """Distance [m] the vehicle can move straight along its horizontal velocity before
+        its disk (radius, plus half a cell diagonal for the cells' extent) touches one of
+        the occupied columns ``obstacles`` (M, 3) [m]: the collision course a stop brakes
+        along (inf if none, or all but still). Exact against the cells' centres, with no
+        inflation margin: passing a trunk close by is the plan's business."""
+        planar = np.asarray(velocity[:2], dtype=np.float64)
+        norm = float(np.linalg.norm(planar))
+        if norm < 0.1 or len(obstacles) == 0 or self._map is None:
+            return math.inf
+        heading = planar / norm
+        offset = obstacles[:, :2] - position[:2]
+        along = offset @ heading
+        across = offset @ np.array([-heading[1], heading[0]])
+        reach = self.spec.radius + self._map.resolution * math.sqrt(0.5) + self.planner.stop_margin
+        hit = (along > 0.0) & (np.abs(across) < reach)
+        if not hit.any():
+            return math.inf
+        return float(np.min(along[hit] - np.sqrt(reach**2 - across[hit] ** 2)))
+
+    def _ray_ahead(
+        self, position: np.ndarray, velocity: np.ndarray, length: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Like :meth:`_path_ahead` along the straight line of the horizontal velocity (the
+        line a stop brakes along); empty when the vehicle is all but still."""
+        assert self._map is not None
+        planar = np.asarray(velocity[:2], dtype=np.float64)
+        norm = float(np.linalg.norm(planar))
+        if norm < 0.1:
+            return np.zeros(0), np.zeros((0, 2))
+        offsets = np.arange(0.0, length, 0.5 * self._map.resolution)
+        return offsets, position[:2] + offsets[:, None] * (planar / norm)
+
+    def _free_along(self, offsets: np.ndarray, samples: np.ndarray, blocking: bool = True) -> float:
+        """Distance [m] along sampled points to the first one whose column is blocked or
+        never seen, less the vehicle's radius (inf if none is). The vehicle's own column
+        and a blocked run it starts in do not count: it is already there, and getting out
+        is the collision cost's business."""
+        assert self._map is not None
+        if len(offsets) < 2:
+            return math.inf
+        blocked = self._map.columns_blocked(samples)
+        unsafe = ~self._map.columns_seen(samples)
+        if blocking:
+            unsafe |= blocked
+        inside = np.flatnonzero(~blocked)
+        start = int(inside[0]) if len(inside) else len(unsafe)
+        unsafe[: max(start, 1)] = False
+        if not unsafe.any():
+            return math.inf
+        first = int(np.argmax(unsafe))
+        # A blocked column's inflation already holds the vehicle's radius; space never
+        # seen does not, so the vehicle's front must stop short of it.
+        return float(offsets[first]) - (0.0 if blocking and blocked[first] else self.spec.radius)
+
+    def _local_reference(
+        self, position: np.ndarray, goal: np.ndarray, speed: float | None = None
+    ) -> np.ndarray:
+        """(P, 3) points at spacing ``speed * tau`` along the path [m] (``speed``: v_ref
+        unless given, e.g. the safe speed).
 
         They start from the vehicle's projection on the path, so a vehicle pushed off the
         path is pulled back to it, and they stop at the goal. Without a path they all sit
         at the vehicle's position, so the plan brakes and holds.
         """
         horizon = self.parameters.horizon
-        spacing = self.parameters.reference_speed * self.parameters.period
+        if speed is None:
+            speed = self.parameters.reference_speed
+        spacing = speed * self.parameters.period
         if self._path is None:
             # No known way to the goal: hold position (brake) until the map opens one.
             return np.tile(position, (horizon, 1))

@@ -178,6 +178,8 @@ returning an object with ``x``, ``success``, ``message`` and optionally ``nit``.
 _NEGLIGIBLE_LOGIT = -14.0
 # Speed, acceleration and jerk: P rows each in the constraint vector.
 _CONSTRAINT_BLOCKS = 3
+# Index of v_ref^2 in MpcSolver._weights (the kernels' layout, planners.mpc.kernels).
+_SPEED_TARGET = 2
 # Braking plan: target acceleration -v / _BRAKING_TIME, approached with a first-order
 # response of _BRAKING_RESPONSE; with drag 0.5 /s this is a well-damped (zeta ~ 0.7) stop.
 _BRAKING_TIME = 1.0  # [s]
@@ -444,8 +446,16 @@ class MpcProblem:
         reference: np.ndarray,
         obstacles: np.ndarray,
         disturbance: np.ndarray | None = None,
+        speed_target: float | None = None,
     ) -> None:
         self._s = solver
+        # The speed term's target v_ref^2 is the solver's unless this instance asks for
+        # another (the safe speed of planners.stopping): a copy of the weights, the same
+        # kernels.
+        self._weights = solver._weights
+        if speed_target is not None:
+            self._weights = solver._weights.copy()
+            self._weights[_SPEED_TARGET] = speed_target**2
         # The kernels work relative to x0's position (see planners.mpc.kernels).
         self._centre = x0[POSITION].copy()
         self._free = mpc_kernels.free_response(solver._phi, x0)
@@ -499,7 +509,7 @@ class MpcProblem:
             s._gains,
             self._reference,
             self._obstacles,
-            s._weights,
+            self._weights,
             gradient,
             with_gradient,
         )
@@ -576,7 +586,7 @@ class MpcProblem:
             s._gains,
             self._reference,
             self._obstacles,
-            s._weights,
+            self._weights,
             s._limits,
             mpc_kernels.Evaluation(gradient, values, jacobian),
         )
@@ -768,11 +778,29 @@ class MpcSolver:
         return limited.reshape(inputs.shape), changed
 
     def problem(
-        self, x0: Any, reference: Any, obstacles: Any, disturbance: Any = None
+        self,
+        x0: Any,
+        reference: Any,
+        obstacles: Any,
+        disturbance: Any = None,
+        speed_target: float | None = None,
     ) -> MpcProblem:
         """The cost/constraint functions of one instance (validated like :meth:`solve`)."""
         x0_arr, ref, obs = self._validate(x0, reference, obstacles)
-        return MpcProblem(self, x0_arr, ref, obs, self._disturbance(disturbance))
+        target = self._speed_target(speed_target)
+        return MpcProblem(self, x0_arr, ref, obs, self._disturbance(disturbance), target)
+
+    def _speed_target(self, speed_target: float | None) -> float | None:
+        """``speed_target`` checked: None, or a finite speed in [0, v_max] [m/s]."""
+        if speed_target is None:
+            return None
+        target = float(speed_target)
+        if not (math.isfinite(target) and 0.0 <= target <= self.parameters.max_speed):
+            raise ValueError(
+                f"speed_target={speed_target!r} is invalid: expected a speed in [0, "
+                f"max_speed={self.parameters.max_speed}] m/s (or None for reference_speed)."
+            )
+        return target
 
     @staticmethod
     def _disturbance(disturbance: Any) -> np.ndarray | None:
@@ -840,6 +868,7 @@ class MpcSolver:
         *,
         analytic_gradients: bool = True,
         disturbance: Any = None,
+        speed_target: float | None = None,
     ) -> MpcSolution:
         """Plan the next ``P`` jerk inputs.
 
@@ -855,6 +884,8 @@ class MpcSolver:
                 the constraints (the slow baseline of the benchmark).
             disturbance: (3,) external acceleration [m/s^2], world frame, held constant
                 over the horizon (``v' = a - D v + d``: offset-free MPC); None for 0.
+            speed_target: the speed term's target [m/s] for this instance, in place of
+                ``reference_speed`` (a pilot slowing to a safe speed); None: v_ref.
 
         Returns:
             The solution; never raises for numerical failures (see :class:`MpcSolution`).
@@ -865,7 +896,9 @@ class MpcSolver:
         """
         start = time.perf_counter()
         x0_arr, ref, obs = self._validate(x0, reference, obstacles)
-        problem = MpcProblem(self, x0_arr, ref, obs, self._disturbance(disturbance))
+        problem = MpcProblem(
+            self, x0_arr, ref, obs, self._disturbance(disturbance), self._speed_target(speed_target)
+        )
         guess = self._warm_start(warm_start)
 
         # A state no jerk can make feasible at step 1 would only cost SLSQP its whole

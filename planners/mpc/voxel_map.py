@@ -23,8 +23,9 @@ undecided, ``free_threshold <= L < occupied_threshold``), **free** (``L < free_t
 EGO-Planner's grid map). With these defaults a cell is occupied after ``ceil(1.39 /
 0.85) = 2`` hitting scans, so a return seen once never blocks a path; a spurious return
 seen once (``L = 0.85``) is free after ``ceil(0.85 / 0.41) = 3`` scans that pass through
-it. The planner plans on occupied cells only (unknown space still counts as free for
-planning; see issue 24).
+it. The path search plans on occupied cells only (it may cross unknown space); the
+MPC's safe speed keeps every plan able to stop inside seen space (:meth:`VoxelMap.columns_seen`,
+:mod:`planners.stopping`).
 
 Two derived layers are kept incrementally, as counts, so that cells may become free again:
 
@@ -66,6 +67,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from planners.stopping import TRUSTED_RANGE
+
 __all__ = [
     "DEFAULT_MAX_CELLS",
     "CellState",
@@ -75,6 +78,9 @@ __all__ = [
 ]
 
 DEFAULT_MAX_CELLS = 20_000_000
+
+# (9, 2) offsets of a column and its 8 neighbours (VoxelMap.columns_seen).
+_NEIGHBOURS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=np.int64)
 
 
 class CellState(enum.IntEnum):
@@ -108,7 +114,7 @@ class OccupancyParameters:
     p_max: float = 0.97
     p_occupied: float = 0.8
     p_free: float = 0.5
-    free_range: float = 2.0
+    free_range: float = TRUSTED_RANGE
 
     def __post_init__(self) -> None:
         for name in ("p_hit", "p_miss", "p_min", "p_max", "p_occupied", "p_free"):
@@ -656,6 +662,43 @@ class VoxelMap:
         if self._layers.stamp[i, j, k] != 0 and self._layers.log_odds[i, j, k] < self._model.free:
             return CellState.FREE
         return CellState.UNKNOWN
+
+    def columns_seen(self, points) -> np.ndarray:
+        """(K,) bool: whether each world point's (X, Y) column has been seen, i.e. some
+        scan (or certain insert) has updated a cell of it or of one of its 8 neighbours,
+        at any height of the grid. Points outside the grid are unseen.
+
+        The neighbourhood closes the gaps a scan leaves between its beams: beams ``dphi``
+        apart in azimuth pass ``r dphi`` apart at range ``r``, and a gap of up to two
+        cells (0.2 m at 0.1 m, ``r <= 2.9 m`` for the default lidar's 4 degrees) has a
+        carved cell beside every one of its cells. Free or occupied is a separate question
+        (:attr:`blocked_columns`): this tells seen from never seen (the planner's unknown
+        space, :mod:`planners.mpc.policy`).
+        """
+        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
+        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
+        nx, ny, _ = self.shape
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
+        seen = np.zeros(len(xy), dtype=np.bool_)
+        if not inside.any():
+            return seen
+        around = cells[inside, None, :] + _NEIGHBOURS[None, :, :]
+        i = np.clip(around[..., 0], 0, nx - 1)
+        j = np.clip(around[..., 1], 0, ny - 1)
+        updated = (self._layers.stamp[i, j, :] != 0).any(axis=2)
+        seen[inside] = updated.any(axis=1)
+        return seen
+
+    def columns_blocked(self, points) -> np.ndarray:
+        """(K,) bool: whether each world point's column is in :attr:`blocked_columns`
+        (points outside the grid count as blocked)."""
+        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
+        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
+        nx, ny, _ = self.shape
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
+        blocked = np.ones(len(xy), dtype=np.bool_)
+        blocked[inside] = self._layers.column_blocked[cells[inside, 0], cells[inside, 1]] > 0
+        return blocked
 
     # ---- updates -------------------------------------------------------------------
 
