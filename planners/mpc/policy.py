@@ -81,7 +81,7 @@ import logging
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -125,6 +125,10 @@ class MpcPlannerParameters:
             0.2; without a reserve, at 3.7 m/s, it flies at the tilt limit and cannot turn
             without slowing first), while an occupied column lies within lidar range
             ahead. Must be < 1.
+        disturbance_jerk_gain: under an estimated external acceleration ``d`` the jerk
+            bound is raised to at least this times ``|d|`` [1/s] (:meth:`MpcPolicy.
+            _solver_for`; 0 turns it off). On tuning seeds 1000-1019 in the 3 m/s wind:
+            without it 8 of 20 flights, 4 /s 16, 8 /s 15 (2 m/s wind: 19, 20, 20).
     """
 
     resolution: float = 0.1
@@ -135,6 +139,7 @@ class MpcPlannerParameters:
     ground_margin: float = 0.2
     stop_margin: float = 0.0
     steering_reserve: float = 0.2
+    disturbance_jerk_gain: float = 4.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -151,7 +156,7 @@ class MpcPlannerParameters:
 
 
 # MpcPlannerParameters fields that may be 0 (the rest must be > 0).
-_MARGINS = ("ground_margin", "stop_margin", "steering_reserve")
+_MARGINS = ("ground_margin", "stop_margin", "steering_reserve", "disturbance_jerk_gain")
 
 Settings = Literal["tuned", "paper"]
 """Which values the options not given explicitly take (see :class:`MpcPolicy`)."""
@@ -431,9 +436,10 @@ class MpcPolicy:
             # compensation by |d| / u_max (0.6 s for a 20% thrust error).
             x0[ACCELERATION] -= disturbance - self._planned_disturbance
             self._planned_disturbance = disturbance
-        warm = self.solver.shifted(self._previous) if self._previous is not None else None
+        solver = self._solver_for(disturbance)
+        warm = solver.shifted(self._previous) if self._previous is not None else None
         with _blas_controller().limit(limits=1, user_api="blas"):
-            solution = self.solver.solve(
+            solution = solver.solve(
                 x0,
                 reference,
                 obstacles,
@@ -465,6 +471,28 @@ class MpcPolicy:
         return action
 
     # ------------------------------------------------------------------ pieces
+    def _solver_for(self, disturbance: np.ndarray | None) -> MpcSolver:
+        """The episode's solver, or under a disturbance of norm ``|d|`` one whose jerk
+        bound is at least ``disturbance_jerk_gain * |d|`` (rounded up to a power of two
+        times the episode's, at most 8x; the jerk weight divided by the square of that
+        factor, so that the jerk term at the bound is unchanged). A gust that outruns the
+        estimate leaves a velocity error, and at the nominal bound (3 m/s^3 at 1 m/s) the
+        plan needs over a second to shed 2 m/s of it."""
+        gain = self.planner.disturbance_jerk_gain
+        if disturbance is None or gain <= 0:
+            return self.solver
+        base = self.parameters
+        wanted = gain * float(np.linalg.norm(disturbance))
+        if wanted <= base.max_jerk:
+            return self.solver
+        factor = min(8, 2 ** math.ceil(math.log2(wanted / base.max_jerk)))
+        parameters = replace(
+            base, max_jerk=base.max_jerk * factor, jerk_weight=base.jerk_weight / factor**2
+        )
+        if parameters not in self._solvers:
+            self._solvers[parameters] = MpcSolver(parameters)
+        return self._solvers[parameters]
+
     def update_map(self, obs: Observation) -> None:
         """Build the map from this step's observation: the one place the planner's belief
         is made (a privileged subclass may override it to fill the map from elsewhere).
