@@ -7,8 +7,13 @@ By differential flatness, the thrust vector the rotors must produce is
 (the last term cancels the drag of eq. (1) at the current velocity), minus ``m d`` for an
 estimated external acceleration ``d`` (:mod:`planners.disturbance`) if the caller passes
 one, so that a constant wind or a wrong thrust map leaves no steady error. Its norm is the
-collective thrust, its direction the body z axis; with the reference yaw psi this fixes
-roll and pitch: with f' = Rz(-psi) f / |f|, roll = asin(-f'_y) and pitch = atan2(f'_x, f'_z).
+collective thrust, its direction the body z axis; with the yaw psi the vehicle has over the
+control period this fixes roll and pitch: with f' = Rz(-psi) f / |f|, roll = asin(-f'_y)
+and pitch = atan2(f'_x, f'_z). Roll and pitch act in the frame of the vehicle's actual yaw
+(the dynamics' Rz(yaw) Ry(pitch) Rx(roll)), so psi is the observed yaw advanced by half a
+period of the yaw-rate command (limited to the vehicle's), not the reference yaw: while a
+large yaw change is under way (a turn of the held yaw, at most 1.5 rad/s), the reference
+yaw would tilt the thrust in the wrong direction.
 The tilt is limited to the vehicle's max tilt by shortening the horizontal part of f
 (vertical authority first, so a saturated manoeuvre never costs altitude), and yaw is
 held by a proportional yaw-rate command. The result goes through
@@ -109,7 +114,11 @@ class AttitudeThrustController:
         force[2] += vehicle.mass * vehicle.gravity
         force = _limit_tilt(force, vehicle.max_tilt)
         thrust = float(np.linalg.norm(force))
-        cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+        current_yaw = yaw_from_quaternion(obs["attitude"])
+        yaw_rate = self.gains.yaw * wrap_angle(yaw - current_yaw)
+        limit = vehicle.max_yaw_rate
+        heading = current_yaw + 0.5 * self.spec.control_period * max(-limit, min(limit, yaw_rate))
+        cos_yaw, sin_yaw = math.cos(heading), math.sin(heading)
         direction = force / thrust
         # Rz(-yaw) applied to the thrust direction.
         fx = cos_yaw * direction[0] + sin_yaw * direction[1]
@@ -117,8 +126,6 @@ class AttitudeThrustController:
         fz = direction[2]
         roll = math.asin(max(-1.0, min(1.0, -fy)))
         pitch = math.atan2(fx, fz)
-        current_yaw = yaw_from_quaternion(obs["attitude"])
-        yaw_rate = self.gains.yaw * wrap_angle(yaw - current_yaw)
         return AttitudeCommand(thrust=thrust, roll=roll, pitch=pitch, yaw_rate=yaw_rate)
 
     def action(

@@ -5,6 +5,7 @@ import pytest
 
 from planners.control import AttitudeThrustController, Reference
 from uav_nav_gym.config import EnvConfig, ForestConfig
+from uav_nav_gym.dynamics import rotation_matrix
 from uav_nav_gym.env import UAVForestEnv
 
 EMPTY = {"trees": np.zeros((0, 4)), "start": [0.0, 0.0, 1.5], "goal": [25.0, 0.0, 1.5]}
@@ -74,3 +75,28 @@ def test_tilt_limit_keeps_vertical_authority():
     vehicle = env.config.vehicle
     assert command.pitch == pytest.approx(vehicle.max_tilt)
     assert command.thrust * np.cos(command.pitch) == pytest.approx(vehicle.hover_thrust)
+
+
+def test_while_the_yaw_turns_the_thrust_points_where_asked_not_mirrored():
+    # Roll and pitch act in the frame of the vehicle's actual yaw; commanding them in the
+    # frame of a held yaw 170 degrees away (a blind-sector turn) once mirrored the thrust.
+    env = _env()
+    obs, _ = env.reset(seed=0, options=EMPTY)
+    controller = AttitudeThrustController(env.vehicle_spec)
+    wanted = np.array([2.0, -1.0, 0.0])
+    command = controller.command_for_acceleration(obs, wanted, yaw=np.radians(170.0))
+    assert command.yaw_rate > 0
+    # Over the period the yaw advances by at most max_yaw_rate * tau; half of it on average.
+    heading = 0.5 * env.config.control_period * env.config.vehicle.max_yaw_rate
+    thrust = rotation_matrix(command.roll, command.pitch, heading) @ np.array([0.0, 0.0, 1.0])
+    expected = wanted + np.array([0.0, 0.0, env.config.vehicle.gravity])
+    assert thrust @ expected / np.linalg.norm(expected) > 0.999
+    # The vehicle, flown with it while its yaw swings, accelerates the way it was asked.
+    start = obs["velocity"].copy()
+    for _ in range(5):
+        action = controller.action(
+            obs,
+            Reference(obs["position"], np.zeros(3), wanted, yaw=np.radians(170.0)),
+        )
+        obs, *_ = env.step(action)
+    assert (obs["velocity"] - start)[:2] @ wanted[:2] > 0
