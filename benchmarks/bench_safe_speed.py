@@ -8,8 +8,9 @@ Each round flies the same forests (tuning seeds by default) once per variant, th
 taking turns so that all see the same machine load: this checkout's MPC with
 ``safe_speed`` on (the default), the same with it off, and, with ``--against``, the MPC of
 the checkout at PATH (a child process with ``PYTHONPATH=PATH``; its defaults, whatever they
-are). Every decision's wall time (``diagnostics["decision_time_s"]``: map update, path
-search, safe speed, SLSQP) is collected, and the table gives the median and the 99th
+are). Every decision's CPU time (``time.process_time`` around ``act``: map update, path
+search, safe speed, SLSQP; CPU rather than wall time, so that a busy or shared machine
+moves the figures less) is collected, and the table gives the median and the 99th
 percentile over all rounds, with the median's ratio to the first variant, and the share of
 the episodes that reached the goal (the variants fly different trajectories, so their
 decisions are different problems on the same forests: the figure is the cost of flying
@@ -57,17 +58,18 @@ def fly(
         steps = 0
         while not done and (max_steps is None or steps < max_steps):
             steps += 1
+            started = time.process_time()
             action = policy.act(obs)
-            decisions.append(policy.diagnostics["decision_time_s"])
+            decisions.append(time.process_time() - started)
             if getattr(policy, "safe_speed", False) and hasattr(policy, "_safe_speed"):
-                started = time.perf_counter()
+                started = time.process_time()
                 policy._safe_speed(
                     np.asarray(obs["position"], dtype=np.float64),
                     np.asarray(obs["velocity"], dtype=np.float64),
                     None,
                     policy.diagnostics["occupied"],
                 )
-                safe.append(time.perf_counter() - started)
+                safe.append(time.process_time() - started)
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
         successes += bool(info.get("is_success"))
@@ -134,7 +136,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"round {round_ + 1}/{args.rounds} done", file=sys.stderr)
     print(
         f"MPC decision time, {args.speed:g} m/s, {args.density:g} trees/m^2, seeds {args.seeds},"
-        f" {args.rounds} rounds (wall time per decision)"
+        f" {args.rounds} rounds (CPU time per decision)"
     )
     header = (
         f"{'variant':<52} {'median ms':>10} {'p99 ms':>8} {'ratio':>6} {'decisions':>9} "

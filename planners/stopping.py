@@ -47,6 +47,9 @@ that far ahead at most)."""
 # Integration step [s] of the stop and the speed grid [m/s] of the table.
 _STEP = 0.005
 _SPEED_STEP = 0.02
+# The disturbance's share of the braking authority is rounded to this [m/s^2], so that a
+# flight in gusts builds a few tables, not one per step.
+_BRAKING_STEP = 0.25
 
 
 def stopping_distances(
@@ -122,23 +125,27 @@ class StoppingModel:
 
     def distance(self, speed: float, disturbance: float = 0.0) -> float:
         """Distance [m] to rest from ``speed`` [m/s] while holding against a horizontal
-        disturbance of norm ``disturbance`` [m/s^2]."""
-        return float(
-            stopping_distances(
-                np.array([max(speed, 0.0)]),
-                reaction_time=self.reaction_time,
-                braking=self._braking(disturbance),
-                jerk=self.jerk,
-                drag=self.drag,
-            )[0]
-        )
+        disturbance of norm ``disturbance`` [m/s^2] (interpolated in the table, on the safe
+        side: the braking authority is rounded down to a table's)."""
+        speeds, distances = self._table(self._braking(disturbance))
+        if speed > speeds[-1]:
+            return float(
+                stopping_distances(
+                    np.array([speed]),
+                    reaction_time=self.reaction_time,
+                    braking=self._braking(disturbance),
+                    jerk=self.jerk,
+                    drag=self.drag,
+                )[0]
+            )
+        return float(np.interp(max(speed, 0.0), speeds, distances))
 
     def safe_speed(self, free_distance: float, disturbance: float = 0.0) -> float:
         """The largest speed [m/s] (at most ``max_speed``) from which the vehicle stops
         within ``free_distance`` [m] (0 for a distance <= 0)."""
         if not free_distance > 0:
             return 0.0
-        speeds, distances = self._table(round(self._braking(disturbance), 2))
+        speeds, distances = self._table(self._braking(disturbance))
         return float(np.interp(free_distance, distances, speeds))
 
     def cruise_limit(self, reserve: float) -> float:
@@ -157,6 +164,11 @@ class StoppingModel:
         return max(0.1 * self.braking, self.braking - max(disturbance, 0.0))
 
     def _table(self, braking: float) -> tuple[np.ndarray, np.ndarray]:
+        """(speeds, distances) for the braking authority rounded down to a multiple of
+        ``_BRAKING_STEP`` (never above the calm one): one table per step, built once."""
+        braking = min(
+            self.braking, max(_BRAKING_STEP, _BRAKING_STEP * math.floor(braking / _BRAKING_STEP))
+        )
         cache = self.__dict__.setdefault("_tables", {})
         if braking not in cache:
             speeds = np.arange(0.0, self.max_speed + _SPEED_STEP, _SPEED_STEP)

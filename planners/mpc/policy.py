@@ -323,6 +323,7 @@ class MpcPolicy:
         self._steps_since_plan = 0
         self._previous: MpcSolution | None = None
         self._planned_disturbance = np.zeros(3)
+        self._projection: tuple[np.ndarray, bytes, np.ndarray, float] | None = None
         self._beam_returned: np.ndarray | None = None
         self._yaw = 0.0
         self._episode_started = False
@@ -385,6 +386,7 @@ class MpcPolicy:
 
     # ------------------------------------------------------------------ Policy
     def reset(self, seed: int | None = None) -> None:
+        self._projection = None
         self._episode_started = False
         self.observer.reset()
         self.blind_sector.reset()
@@ -637,9 +639,16 @@ class MpcPolicy:
         up to ``length`` or the path's end, and the (K, 2) horizontal points there [m]."""
         assert self._path is not None and self._map is not None
         path = self._path
-        lengths = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1)
-        cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
-        start = _arc_length_of_projection(path, cumulative, position)
+        here = position.tobytes()
+        cached = self._projection
+        if cached is None or cached[0] is not path or cached[1] != here:
+            # Asked twice a step (the path check, the safe speed) for the same answer; the
+            # cache holds the path itself, so a new path is never mistaken for it.
+            lengths = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1)
+            cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+            start = _arc_length_of_projection(path, cumulative, position)
+            cached = self._projection = (path, here, cumulative, start)
+        _, _, cumulative, start = cached
         end = min(start + length, cumulative[-1])
         offsets = np.arange(0.0, max(end - start, 0.0), 0.5 * self._map.resolution)
         samples = np.stack(
@@ -741,8 +750,8 @@ class MpcPolicy:
         assert self._map is not None
         if len(offsets) < 2:
             return math.inf
-        blocked = self._map.columns_blocked(samples)
-        unsafe = ~self._map.columns_seen(samples)
+        blocked, seen = self._map.column_states(samples)
+        unsafe = ~seen
         if blocking:
             unsafe |= blocked
         inside = np.flatnonzero(~blocked)

@@ -675,19 +675,7 @@ class VoxelMap:
         (:attr:`blocked_columns`): this tells seen from never seen (the planner's unknown
         space, :mod:`planners.mpc.policy`).
         """
-        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
-        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
-        nx, ny, _ = self.shape
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
-        seen = np.zeros(len(xy), dtype=np.bool_)
-        if not inside.any():
-            return seen
-        around = cells[inside, None, :] + _NEIGHBOURS[None, :, :]
-        i = np.clip(around[..., 0], 0, nx - 1)
-        j = np.clip(around[..., 1], 0, ny - 1)
-        updated = (self._layers.stamp[i, j, :] != 0).any(axis=2)
-        seen[inside] = updated.any(axis=1)
-        return seen
+        return self.column_states(points)[1]
 
     def columns_blocked(self, points) -> np.ndarray:
         """(K,) bool: whether each world point's column is in :attr:`blocked_columns`
@@ -697,8 +685,28 @@ class VoxelMap:
         nx, ny, _ = self.shape
         inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
         blocked = np.ones(len(xy), dtype=np.bool_)
-        blocked[inside] = self._layers.column_blocked[cells[inside, 0], cells[inside, 1]] > 0
+        kept = cells[inside]
+        blocked[inside] = self._layers.column_blocked[kept[:, 0], kept[:, 1]] > 0
         return blocked
+
+    def column_states(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`columns_blocked`, :meth:`columns_seen`) of (K, 2+) world points [m],
+        in one pass."""
+        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
+        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
+        nx, ny, _ = self.shape
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
+        blocked = np.ones(len(xy), dtype=np.bool_)
+        seen = np.zeros(len(xy), dtype=np.bool_)
+        if not inside.any():
+            return blocked, seen
+        kept = cells[inside]
+        blocked[inside] = self._layers.column_blocked[kept[:, 0], kept[:, 1]] > 0
+        around = kept[:, None, :] + _NEIGHBOURS[None, :, :]
+        i = np.clip(around[..., 0], 0, nx - 1)
+        j = np.clip(around[..., 1], 0, ny - 1)
+        seen[inside] = (self._layers.stamp[i, j, :] != 0).any(axis=(1, 2))
+        return blocked, seen
 
     # ---- updates -------------------------------------------------------------------
 
