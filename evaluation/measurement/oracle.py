@@ -14,7 +14,9 @@ step; the oracle, on its first step, maps the surface of every true trunk instea
 ring of voxels a lidar looking from every side would fill, in the MPC's own grid: same
 resolution, altitude band and inflation margin) and then ignores the lidar. So its Jump
 Point Search path is a global path on the true forest with the MPC's own margin, and
-its collision cost sees the true trunks near it.
+its collision cost sees the true trunks near it. It has no unknown space, so the MPC's
+safe speed (which slows where the lidar map has not seen) does not apply to it: the gap
+to the MPC also holds what not seeing far enough costs in speed.
 
 Use: after ``reset(seed)``, call ``set_forest(trees, start, goal)`` with the episode's
 true forest (``env.unwrapped.forest``) before the first ``act``; acting without it
