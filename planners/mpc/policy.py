@@ -315,7 +315,8 @@ class MpcPolicy:
         self._solvers: dict[MpcParameters, MpcSolver] = {self.parameters: self.solver}
         _load_kernels()
         self.controller = AttitudeThrustController(spec)
-        self.stopping = StoppingModel.for_vehicle(spec, jerk=self.parameters.max_jerk)
+        self._stopping_models: dict[tuple[float, float], StoppingModel] = {}
+        self.stopping = self._stopping_for(self.parameters)
         self._map: VoxelMap | None = None
         self._searched = False
         self._columns: np.ndarray | None = None
@@ -379,10 +380,18 @@ class MpcPolicy:
             self.solver = self._solvers[parameters]
             self.parameters = parameters
         self.planner = planner
-        self.stopping = StoppingModel.for_vehicle(
-            self.spec, jerk=parameters.max_jerk, max_speed=max(8.0, parameters.max_speed)
-        )
+        self.stopping = self._stopping_for(parameters)
         self._episode_started = True
+
+    def _stopping_for(self, parameters: MpcParameters) -> StoppingModel:
+        """The stopping model at the plan's jerk bound, kept per (jerk, v_max): its tables
+        are built once per policy, not once per episode."""
+        key = (parameters.max_jerk, max(8.0, parameters.max_speed))
+        if key not in self._stopping_models:
+            self._stopping_models[key] = StoppingModel.for_vehicle(
+                self.spec, jerk=key[0], max_speed=key[1]
+            )
+        return self._stopping_models[key]
 
     # ------------------------------------------------------------------ Policy
     def reset(self, seed: int | None = None) -> None:

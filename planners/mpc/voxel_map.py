@@ -680,11 +680,8 @@ class VoxelMap:
     def columns_blocked(self, points) -> np.ndarray:
         """(K,) bool: whether each world point's column is in :attr:`blocked_columns`
         (points outside the grid count as blocked)."""
-        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
-        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
-        nx, ny, _ = self.shape
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
-        blocked = np.ones(len(xy), dtype=np.bool_)
+        cells, inside = self._columns_of(points)
+        blocked = np.ones(len(cells), dtype=np.bool_)
         kept = cells[inside]
         blocked[inside] = self._layers.column_blocked[kept[:, 0], kept[:, 1]] > 0
         return blocked
@@ -692,21 +689,28 @@ class VoxelMap:
     def column_states(self, points) -> tuple[np.ndarray, np.ndarray]:
         """(:meth:`columns_blocked`, :meth:`columns_seen`) of (K, 2+) world points [m],
         in one pass."""
-        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
-        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
-        nx, ny, _ = self.shape
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
-        blocked = np.ones(len(xy), dtype=np.bool_)
-        seen = np.zeros(len(xy), dtype=np.bool_)
+        cells, inside = self._columns_of(points)
+        blocked = np.ones(len(cells), dtype=np.bool_)
+        seen = np.zeros(len(cells), dtype=np.bool_)
         if not inside.any():
             return blocked, seen
         kept = cells[inside]
         blocked[inside] = self._layers.column_blocked[kept[:, 0], kept[:, 1]] > 0
+        nx, ny, _ = self.shape
         around = kept[:, None, :] + _NEIGHBOURS[None, :, :]
         i = np.clip(around[..., 0], 0, nx - 1)
         j = np.clip(around[..., 1], 0, ny - 1)
         seen[inside] = (self._layers.stamp[i, j, :] != 0).any(axis=(1, 2))
         return blocked, seen
+
+    def _columns_of(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 2) int64 column indices of (K, 2+) world points [m], and (K,) whether each
+        lies inside the grid horizontally."""
+        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
+        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
+        nx, ny, _ = self.shape
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
+        return cells, inside
 
     # ---- updates -------------------------------------------------------------------
 
