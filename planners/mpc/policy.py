@@ -93,6 +93,13 @@ from planners.blind_sector import BlindSectorMonitor, yaw_to_see_ahead
 from planners.control import AttitudeThrustController
 from planners.disturbance import DisturbanceObserver
 from planners.mpc.jps import jps_search, line_is_free
+from planners.mpc.lookahead import (
+    arc_length_of_projection,
+    blocked_between_free,
+    first_unsafe,
+    sample_polyline,
+    sample_ray,
+)
 from planners.mpc.problem import ACCELERATION, MpcParameters, MpcSolution, MpcSolver
 from planners.mpc.voxel_map import OccupancyParameters, VoxelMap
 from planners.stopping import StoppingModel
@@ -325,6 +332,7 @@ class MpcPolicy:
         self._previous: MpcSolution | None = None
         self._planned_disturbance = np.zeros(3)
         self._projection: tuple[np.ndarray, bytes, np.ndarray, float] | None = None
+        self._path_lengths: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._beam_returned: np.ndarray | None = None
         self._yaw = 0.0
         self._episode_started = False
@@ -396,6 +404,7 @@ class MpcPolicy:
     # ------------------------------------------------------------------ Policy
     def reset(self, seed: int | None = None) -> None:
         self._projection = None
+        self._path_lengths = None
         self._episode_started = False
         self.observer.reset()
         self.blind_sector.reset()
@@ -637,11 +646,7 @@ class MpcPolicy:
         _, samples = self._path_ahead(position, math.inf)
         if len(samples) < 3:
             return True
-        blocked = self._map.columns_blocked(samples)
-        free = np.flatnonzero(~blocked)
-        if len(free) == 0:
-            return True
-        return not blocked[free[0] : free[-1] + 1].any()
+        return not blocked_between_free(self._map.columns_blocked(samples))
 
     def _path_ahead(self, position: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
         """(K,) arc lengths [m] from the vehicle's projection on the path, every half cell
@@ -653,17 +658,28 @@ class MpcPolicy:
         if cached is None or cached[0] is not path or cached[1] != here:
             # Asked twice a step (the path check, the safe speed) for the same answer; the
             # cache holds the path itself, so a new path is never mistaken for it.
-            lengths = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1)
-            cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
-            start = _arc_length_of_projection(path, cumulative, position)
+            cumulative = self._arc_lengths(horizontal=True)
+            start = arc_length_of_projection(path, cumulative, position)
             cached = self._projection = (path, here, cumulative, start)
         _, _, cumulative, start = cached
         end = min(start + length, cumulative[-1])
-        offsets = np.arange(0.0, max(end - start, 0.0), 0.5 * self._map.resolution)
-        samples = np.stack(
-            [np.interp(start + offsets, cumulative, path[:, i]) for i in range(2)], axis=1
-        )
-        return offsets, samples
+        return sample_polyline(path, cumulative, start, end, 0.5 * self._map.resolution)
+
+    def _arc_lengths(self, horizontal: bool) -> np.ndarray:
+        """(K,) arc length [m] of the path at each waypoint, horizontally or in 3D; kept
+        while the path is (it is replaced, never changed in place)."""
+        path = self._path
+        assert path is not None
+        cached = self._path_lengths
+        if cached is None or cached[0] is not path:
+            planar = np.linalg.norm(np.diff(path[:, :2], axis=0), axis=1)
+            spatial = np.linalg.norm(np.diff(path, axis=0), axis=1)
+            cached = self._path_lengths = (
+                path,
+                np.concatenate([[0.0], np.cumsum(planar)]),
+                np.concatenate([[0.0], np.cumsum(spatial)]),
+            )
+        return cached[1] if horizontal else cached[2]
 
     def _safe_speed(
         self,
@@ -748,8 +764,7 @@ class MpcPolicy:
         norm = float(np.linalg.norm(planar))
         if norm < 0.1:
             return np.zeros(0), np.zeros((0, 2))
-        offsets = np.arange(0.0, length, 0.5 * self._map.resolution)
-        return offsets, position[:2] + offsets[:, None] * (planar / norm)
+        return sample_ray(position, planar / norm, length, 0.5 * self._map.resolution)
 
     def _free_along(self, offsets: np.ndarray, samples: np.ndarray, blocking: bool = True) -> float:
         """Distance [m] along sampled points to the first one whose column is blocked or
@@ -760,18 +775,9 @@ class MpcPolicy:
         if len(offsets) < 2:
             return math.inf
         blocked, seen = self._map.column_states(samples)
-        unsafe = ~seen
-        if blocking:
-            unsafe |= blocked
-        inside = np.flatnonzero(~blocked)
-        start = int(inside[0]) if len(inside) else len(unsafe)
-        unsafe[: max(start, 1)] = False
-        if not unsafe.any():
-            return math.inf
-        first = int(np.argmax(unsafe))
         # A blocked column's inflation already holds the vehicle's radius; space never
         # seen does not, so the vehicle's front must stop short of it.
-        return float(offsets[first]) - (0.0 if blocking and blocked[first] else self.spec.radius)
+        return first_unsafe(offsets, blocked, seen, blocking, self.spec.radius)
 
     def _local_reference(
         self, position: np.ndarray, goal: np.ndarray, speed: float | None = None
@@ -791,9 +797,8 @@ class MpcPolicy:
             # No known way to the goal: hold position (brake) until the map opens one.
             return np.tile(position, (horizon, 1))
         path = self._path
-        lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
-        cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
-        start = _arc_length_of_projection(path, cumulative, position)
+        cumulative = self._arc_lengths(horizontal=False)
+        start = arc_length_of_projection(path, cumulative, position)
         targets = np.minimum(start + spacing * np.arange(1, horizon + 1), cumulative[-1])
         return np.stack([np.interp(targets, cumulative, path[:, i]) for i in range(3)], axis=1)
 
@@ -847,6 +852,14 @@ def _load_kernels() -> None:
     jps_search(grid, (0, 0, 1), (3, 3, 1))
     line_is_free(grid, (0, 0, 1), (3, 3, 1))
     line_is_free(columns[:, :, None], (0, 0, 0), (3, 3, 0))
+    path = np.array([[0.0, 0.0, 0.5], [1.0, 1.0, 0.5]])
+    cumulative = np.array([0.0, math.sqrt(2.0)])
+    start = arc_length_of_projection(path, cumulative, path[0])
+    offsets, samples = sample_polyline(path, cumulative, start, cumulative[-1], 0.1)
+    blocked, seen = voxels.column_states(samples)
+    first_unsafe(offsets, blocked, seen, True, 0.1)
+    blocked_between_free(blocked)
+    sample_ray(path[0], np.array([1.0, 0.0]), 1.0, 0.1)
 
 
 @functools.cache
@@ -866,17 +879,6 @@ def _as_columns(points: np.ndarray, position: np.ndarray, resolution: float) -> 
     _, first = np.unique(cells[:, 0] * 1_000_003 + cells[:, 1], return_index=True)
     flat = points[first, :2]
     return np.column_stack([flat, np.full(len(flat), position[2])])
-
-
-def _arc_length_of_projection(path: np.ndarray, cumulative: np.ndarray, point: np.ndarray) -> float:
-    """Arc length [m] along the (K, 3) polyline ``path`` of its closest point to ``point``."""
-    starts, ends = path[:-1], path[1:]
-    segments = ends - starts
-    squared = np.maximum(np.einsum("ij,ij->i", segments, segments), 1e-12)
-    fraction = np.clip(np.einsum("ij,ij->i", point - starts, segments) / squared, 0.0, 1.0)
-    closest = starts + fraction[:, None] * segments
-    best = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
-    return float(cumulative[best] + fraction[best] * math.sqrt(squared[best]))
 
 
 def _nearest_free_cell(blocked: np.ndarray, cell: np.ndarray) -> tuple[int, int, int] | None:

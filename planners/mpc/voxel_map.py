@@ -79,9 +79,6 @@ __all__ = [
 
 DEFAULT_MAX_CELLS = 20_000_000
 
-# (9, 2) offsets of a column and its 8 neighbours (VoxelMap.columns_seen).
-_NEIGHBOURS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=np.int64)
-
 
 class CellState(enum.IntEnum):
     """What the map believes of a cell (:meth:`VoxelMap.states`)."""
@@ -471,8 +468,9 @@ def _nearest_free(observed, inflated, i0, j0, k0, radius):
 
 
 @njit(cache=True)
-def _occupied_points(observed, low, res, lo, hi, center, radius):
-    """Centres [m] of observed cells in the index box [lo, hi) within radius of center."""
+def _occupied_points(observed, column_cells, low, res, lo, hi, center, radius):
+    """Centres [m] of observed cells in the index box [lo, hi) within radius of center
+    (columns without an occupied cell, per ``column_cells``, are skipped unread)."""
     r2 = radius * radius
     count = 0
     for pass_ in range(2):  # count, then fill
@@ -487,7 +485,7 @@ def _occupied_points(observed, low, res, lo, hi, center, radius):
             for j in range(lo[1], hi[1]):
                 y = low[1] + (j + 0.5) * res
                 dxy2 = dx2 + (y - center[1]) ** 2
-                if dxy2 > r2:
+                if dxy2 > r2 or column_cells[i, j] == 0:
                     continue
                 for k in range(lo[2], hi[2]):
                     if not observed[i, j, k]:
@@ -500,6 +498,36 @@ def _occupied_points(observed, low, res, lo, hi, center, radius):
                             out[count, 2] = z
                         count += 1
     return out
+
+
+@njit(cache=True)
+def _column_lookup(points, low, res, column_blocked, stamp, blocked, seen):
+    """Fill ``blocked`` and ``seen`` (K,) bool for the (X, Y) columns of ``points`` (K, 2+)
+    world [m] (:meth:`VoxelMap.column_states`); a point outside the grid (or not finite)
+    is blocked and unseen."""
+    nx, ny, nz = stamp.shape
+    for n in range(points.shape[0]):
+        x = (points[n, 0] - low[0]) / res
+        y = (points[n, 1] - low[1]) / res
+        blocked[n] = True
+        seen[n] = False
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        i = math.floor(x)
+        j = math.floor(y)
+        if not (0 <= i < nx and 0 <= j < ny):
+            continue
+        blocked[n] = column_blocked[i, j] > 0
+        for a in range(max(i - 1, 0), min(i + 2, nx)):
+            for b in range(max(j - 1, 0), min(j + 2, ny)):
+                for c in range(nz):
+                    if stamp[a, b, c] != 0:
+                        seen[n] = True
+                        break
+                if seen[n]:
+                    break
+            if seen[n]:
+                break
 
 
 def _vector3(value, name: str) -> np.ndarray:
@@ -680,37 +708,27 @@ class VoxelMap:
     def columns_blocked(self, points) -> np.ndarray:
         """(K,) bool: whether each world point's column is in :attr:`blocked_columns`
         (points outside the grid count as blocked)."""
-        cells, inside = self._columns_of(points)
-        blocked = np.ones(len(cells), dtype=np.bool_)
-        kept = cells[inside]
-        blocked[inside] = self._layers.column_blocked[kept[:, 0], kept[:, 1]] > 0
-        return blocked
+        return self.column_states(points)[0]
 
     def column_states(self, points) -> tuple[np.ndarray, np.ndarray]:
         """(:meth:`columns_blocked`, :meth:`columns_seen`) of (K, 2+) world points [m],
         in one pass."""
-        cells, inside = self._columns_of(points)
-        blocked = np.ones(len(cells), dtype=np.bool_)
-        seen = np.zeros(len(cells), dtype=np.bool_)
-        if not inside.any():
-            return blocked, seen
-        kept = cells[inside]
-        blocked[inside] = self._layers.column_blocked[kept[:, 0], kept[:, 1]] > 0
-        nx, ny, _ = self.shape
-        around = kept[:, None, :] + _NEIGHBOURS[None, :, :]
-        i = np.clip(around[..., 0], 0, nx - 1)
-        j = np.clip(around[..., 1], 0, ny - 1)
-        seen[inside] = (self._layers.stamp[i, j, :] != 0).any(axis=(1, 2))
+        xy = np.asarray(points, dtype=np.float64)
+        xy = np.ascontiguousarray(xy.reshape(-1, xy.shape[-1] if xy.ndim else 1))
+        if xy.shape[1] < 2:
+            raise ValueError(f"points must be (K, 2+) world points [m], got shape {xy.shape}.")
+        blocked = np.empty(len(xy), dtype=np.bool_)
+        seen = np.empty(len(xy), dtype=np.bool_)
+        _column_lookup(
+            xy,
+            self.low,
+            self.resolution,
+            self._layers.column_blocked,
+            self._layers.stamp,
+            blocked,
+            seen,
+        )
         return blocked, seen
-
-    def _columns_of(self, points) -> tuple[np.ndarray, np.ndarray]:
-        """(K, 2) int64 column indices of (K, 2+) world points [m], and (K,) whether each
-        lies inside the grid horizontally."""
-        xy = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])[:, :2]
-        cells = np.floor((xy - self.low[:2]) / self.resolution).astype(np.int64)
-        nx, ny, _ = self.shape
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < ny)
-        return cells, inside
 
     # ---- updates -------------------------------------------------------------------
 
@@ -853,7 +871,14 @@ class VoxelMap:
         lo = np.clip(lo, 0, self.shape)
         hi = np.clip(hi, 0, self.shape)
         return _occupied_points(
-            self._layers.occupied, self.low, self.resolution, lo, hi, c, float(radius)
+            self._layers.occupied,
+            self._layers.column_cells,
+            self.low,
+            self.resolution,
+            lo,
+            hi,
+            c,
+            float(radius),
         )
 
     def nearest_free(self, idx, max_radius: int | None = None) -> np.ndarray | None:
