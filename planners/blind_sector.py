@@ -71,6 +71,7 @@ class BlindSectorMonitor:
         self._scans = 0
         self._bin_of_beam: np.ndarray | None = None
         self._blind = np.zeros(self.bins, dtype=np.bool_)
+        self._judged: int | None = None  # live bins when the verdict was last made
         self.centre: float | None = None
 
     @property
@@ -93,7 +94,15 @@ class BlindSectorMonitor:
             )
         self._returned[self._bin_of_beam[hits]] = True
         self._scans += 1
-        self.centre = self._blind_centre() if self._scans >= self.parameters.min_scans else None
+        if self._scans < self.parameters.min_scans:
+            self.centre = None
+            return None
+        # The verdict depends on the live bins only, and they change rarely: made again
+        # when a bin has come alive since.
+        live = int(np.count_nonzero(self._returned))
+        if live != self._judged:
+            self.centre = self._blind_centre()
+            self._judged = live
         return self.centre
 
     def _blind_centre(self) -> float | None:
