@@ -504,8 +504,9 @@ def _occupied_points(observed, column_cells, low, res, lo, hi, center, radius):
 def _column_lookup(points, low, res, column_blocked, stamp, blocked, seen):
     """Fill ``blocked`` and ``seen`` (K,) bool for the (X, Y) columns of ``points`` (K, 2+)
     world [m] (:meth:`VoxelMap.column_states`); a point outside the grid (or not finite)
-    is blocked and unseen."""
-    nx, ny, nz = stamp.shape
+    is blocked and unseen. An empty ``stamp`` (0, Y, Z) leaves every point unseen."""
+    nx, ny = column_blocked.shape
+    nz = stamp.shape[2]
     for n in range(points.shape[0]):
         x = (points[n, 0] - low[0]) / res
         y = (points[n, 1] - low[1]) / res
@@ -518,7 +519,7 @@ def _column_lookup(points, low, res, column_blocked, stamp, blocked, seen):
         if not (0 <= i < nx and 0 <= j < ny):
             continue
         blocked[n] = column_blocked[i, j] > 0
-        for a in range(max(i - 1, 0), min(i + 2, nx)):
+        for a in range(max(i - 1, 0), min(i + 2, stamp.shape[0])):
             for b in range(max(j - 1, 0), min(j + 2, ny)):
                 for c in range(nz):
                     if stamp[a, b, c] != 0:
@@ -708,27 +709,28 @@ class VoxelMap:
     def columns_blocked(self, points) -> np.ndarray:
         """(K,) bool: whether each world point's column is in :attr:`blocked_columns`
         (points outside the grid count as blocked)."""
-        return self.column_states(points)[0]
+        return self.column_states(points, seen=False)[0]
 
-    def column_states(self, points) -> tuple[np.ndarray, np.ndarray]:
+    def column_states(self, points, seen: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(:meth:`columns_blocked`, :meth:`columns_seen`) of (K, 2+) world points [m],
-        in one pass."""
+        in one pass (the second all False unless ``seen``: it reads up to nine columns'
+        cells a point, the first one cell)."""
         xy = np.asarray(points, dtype=np.float64)
         xy = np.ascontiguousarray(xy.reshape(-1, xy.shape[-1] if xy.ndim else 1))
         if xy.shape[1] < 2:
             raise ValueError(f"points must be (K, 2+) world points [m], got shape {xy.shape}.")
         blocked = np.empty(len(xy), dtype=np.bool_)
-        seen = np.empty(len(xy), dtype=np.bool_)
+        known = np.empty(len(xy), dtype=np.bool_)
         _column_lookup(
             xy,
             self.low,
             self.resolution,
             self._layers.column_blocked,
-            self._layers.stamp,
+            self._layers.stamp if seen else self._layers.stamp[:0],
             blocked,
-            seen,
+            known,
         )
-        return blocked, seen
+        return blocked, known
 
     # ---- updates -------------------------------------------------------------------
 
