@@ -140,6 +140,19 @@ def _bad_pairs(low: float = 0.0) -> st.SearchStrategy:
     )
 
 
+def _bad_severity(bad: st.SearchStrategy, low: float, high: float) -> st.SearchStrategy:
+    """Invalid severities (a number or a (low, high) range): an out-of-range number
+    ``bad``, a pair with one, or a pair of valid ``low < high`` the wrong way round."""
+    return (
+        bad
+        | st.tuples(st.just(low), bad)
+        | st.tuples(bad, st.just(high))
+        | st.just((high, low))
+        | st.tuples(st.just(low))
+    )
+
+
+BAD_PROBABILITY = _at_most(0.0, exclude=True) | _at_least(1.0, exclude=True)
 HOVER = VehicleConfig().hover_thrust
 # The out-of-range values of each field, from the valid ranges its docstring states.
 OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
@@ -206,20 +219,41 @@ OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
     | st.tuples(_at_least(config_module.MAX_GUST_STD, exclude=True), st.just(0.1), st.just(0.1))
     | st.tuples(st.just(0.1), st.just(0.1)),
     "WindConfig.gust_time_constant": _at_most(0.0),
+    "WindConfig.gust_fraction": st.tuples(st.just(0.1), st.just(0.1), _at_most(0.0, exclude=True))
+    | st.tuples(
+        _at_least(config_module.MAX_GUST_FRACTION, exclude=True), st.just(0.1), st.just(0.1)
+    )
+    | st.tuples(st.just(0.1), st.just(0.1)),
+    "WindConfig.probability": BAD_PROBABILITY,
     "SensorFaultConfig.max_range_scale": _bad_pairs()
     | st.tuples(st.just(0.5), _at_least(1.0, exclude=True)),
-    "SensorFaultConfig.dead_sector": _at_most(0.0, exclude=True) | _at_least(2 * math.pi),
-    "SensorFaultConfig.clutter_probability": _at_most(0.0, exclude=True) | _at_least(1.0),
+    "SensorFaultConfig.dead_sector": _bad_severity(
+        _at_most(0.0, exclude=True) | _at_least(2 * math.pi), 0.1, 1.0
+    ),
+    "SensorFaultConfig.clutter_probability": _bad_severity(
+        _at_most(0.0, exclude=True) | _at_least(1.0), 0.01, 0.1
+    ),
+    "SensorFaultConfig.range_noise_std": _bad_severity(_at_most(0.0, exclude=True), 0.01, 0.05),
+    "SensorFaultConfig.dropout": _bad_severity(
+        _at_most(0.0, exclude=True) | _at_least(1.0), 0.01, 0.1
+    ),
+    "SensorFaultConfig.probability": BAD_PROBABILITY,
     "SensorFaultConfig.clutter_range": _bad_pairs().filter(
         lambda p: len(p) != 2 or p[0] < 0 or p[0] > p[1]
     ),
     **{
-        f"MismatchConfig.{name}": _at_most(0.0, exclude=True)
-        | _at_least(config_module.MAX_MISMATCH, exclude=True)
-        for name in ("mass", "drag", "thrust", "attitude_time_constant")
+        f"MismatchConfig.{name}": _bad_severity(
+            _at_most(0.0, exclude=True) | _at_least(config_module.MAX_MISMATCH, exclude=True),
+            0.1,
+            0.2,
+        )
+        for name in config_module.MISMATCH_PARAMETERS
     },
-    "EnvConfig.action_delay": _at_most(0.0, exclude=True)
-    | _at_least(EnvConfig().time_limit, exclude=True),
+    "MismatchConfig.probability": BAD_PROBABILITY,
+    "EnvConfig.action_delay": _bad_severity(
+        _at_most(0.0, exclude=True) | _at_least(EnvConfig().time_limit, exclude=True), 0.0, 0.1
+    ),
+    "EnvConfig.action_delay_probability": BAD_PROBABILITY,
 }
 # Values that are no number at all, whatever the field: non-finite floats, bools (a bool is
 # an int to Python, never a valid count or length here) and strings.

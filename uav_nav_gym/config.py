@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -52,20 +53,63 @@ def _require_range(pair: object, field_name: str, low: float = 0.0) -> None:
     )
 
 
-def _validate_target_speed(value: object) -> None:
-    expected = (
-        f"a speed in (0, {MAX_TARGET_SPEED:g}] m/s, or a (low, high) pair with "
-        f"0 < low <= high <= {MAX_TARGET_SPEED:g}"
-    )
+Severity = float | tuple[float, float]
+"""A robustness option's severity: a fixed number, or a (low, high) range from which each
+episode draws one value uniformly from ``env.np_random`` at reset (``low == high`` draws
+nothing and flies ``low``, like a fixed number). See :mod:`uav_nav_gym.randomization`."""
+
+
+def severity_range(value: Severity) -> tuple[float, float]:
+    """(low, high) of a :data:`Severity`; ``low == high`` for a fixed number."""
     if isinstance(value, tuple):
-        ok = (
-            len(value) == 2
-            and all(_is_number(v) for v in value)
-            and 0 < value[0] <= value[1] <= MAX_TARGET_SPEED
-        )
+        return (float(value[0]), float(value[1]))
+    return (float(value), float(value))
+
+
+def _validate_severity(
+    value: object,
+    field_name: str,
+    inside: Callable[[float], bool],
+    values: str,
+    note: str = "0 is off",
+) -> None:
+    """Check a :data:`Severity`: a number for which ``inside`` holds (``values`` says which,
+    in words), or a (low, high) tuple of two such numbers with low <= high."""
+
+    def valid(v: object) -> bool:
+        return _is_number(v) and inside(v)  # type: ignore[arg-type]
+
+    if isinstance(value, tuple):
+        ok = len(value) == 2 and all(valid(v) for v in value) and value[0] <= value[1]
     else:
-        ok = _is_number(value) and 0 < value <= MAX_TARGET_SPEED
-    _require(ok, "target_speed", value, expected)
+        ok = valid(value)
+    _require(
+        ok,
+        field_name,
+        value,
+        f"{values}, or a (low, high) tuple of two such values with low <= high, to draw "
+        f"one uniformly per episode; {note}",
+    )
+
+
+def _validate_probability(value: object, field_name: str = "probability") -> None:
+    _require(
+        _is_number(value) and 0 <= value <= 1,
+        field_name,
+        value,
+        "a chance in [0, 1] that an episode has this option (1: every episode, nothing "
+        "drawn; below 1 one uniform is drawn at reset)",
+    )
+
+
+def _validate_target_speed(value: object) -> None:
+    _validate_severity(
+        value,
+        "target_speed",
+        lambda v: 0 < v <= MAX_TARGET_SPEED,
+        f"a speed in (0, {MAX_TARGET_SPEED:g}] m/s",
+        note="1.0 is the paper's v_ref",
+    )
 
 
 @dataclass(frozen=True)
@@ -339,6 +383,8 @@ MAX_WIND_SPEED = 15.0
 tilt is about 3.7 m/s with the default drag, so stronger winds cannot be flown against)."""
 MAX_GUST_STD = 5.0
 """Upper bound of a gust component's standard deviation [m/s]."""
+MAX_GUST_FRACTION = 1.0
+"""Upper bound of ``WindConfig.gust_fraction`` (a gust as strong as the mean wind)."""
 
 
 @dataclass(frozen=True)
@@ -350,24 +396,37 @@ class WindConfig:
     ``speed_range`` and whose direction is drawn uniformly in [0, 2 pi) at reset. Each
     component of the gust is an independent Ornstein-Uhlenbeck process with stationary
     standard deviation ``gust_std[i]`` and correlation time ``gust_time_constant``, sampled
-    exactly at the physics substep ``dt`` (``g <- a g + gust_std sqrt(1 - a^2) n``,
+    exactly at the physics substep ``dt`` (``g <- a g + sigma sqrt(1 - a^2) n``,
     ``a = exp(-dt / gust_time_constant)``, ``n ~ N(0, 1)``) and held over each RK4
-    substep; the first gust of an episode is drawn from the stationary distribution. All
-    draws come from ``env.np_random``; nothing is drawn when the wind is off. The drag acts
-    on the air-relative velocity: ``-R D R^T (v - w) |v - w|``.
+    substep; the first gust of an episode is drawn from the stationary distribution. The
+    episode's ``sigma`` per world axis is ``gust_std + gust_fraction * |mean|``: gusts that
+    scale with the episode's drawn mean speed (the ``robust`` suite's wind conditions use
+    gusts of 25% / 25% / 12.5% of the mean). All draws come from ``env.np_random``;
+    nothing is drawn when the wind is off. The drag acts on the air-relative velocity:
+    ``-R D R^T (v - w) |v - w|``.
+
+    With ``probability`` below 1, one uniform ``u`` is drawn at reset before the wind's
+    own draws, and the episode has wind only if ``u < probability``; otherwise it is
+    flown in still air and draws nothing else for the wind.
 
     Attributes:
         mean: fixed mean wind (3,) [m/s], world frame; used when ``speed_range`` is None.
         speed_range: (low, high) horizontal mean wind speed [m/s] with a random direction
-            per episode, or None for the fixed ``mean``.
+            per episode, or None for the fixed ``mean`` (always drawn, even for low ==
+            high, as since issue 14).
         gust_std: (3,) stationary standard deviation of the gust per world axis [m/s].
+        gust_fraction: (3,) gust standard deviation per world axis added per m/s of the
+            episode's mean wind speed, each in [0, 1] (0: off, the default).
         gust_time_constant: correlation time of the gusts [s].
+        probability: chance in [0, 1] that an episode has this wind (1: every episode).
     """
 
     mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
     speed_range: tuple[float, float] | None = None
     gust_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust_time_constant: float = 1.0
+    gust_fraction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    probability: float = 1.0
 
     def __post_init__(self) -> None:
         _require(
@@ -409,11 +468,41 @@ class WindConfig:
             self.gust_time_constant,
             "a finite correlation time > 0 s",
         )
+        _require(
+            isinstance(self.gust_fraction, tuple)
+            and len(self.gust_fraction) == 3
+            and all(_is_number(v) and 0 <= v <= MAX_GUST_FRACTION for v in self.gust_fraction),
+            "gust_fraction",
+            self.gust_fraction,
+            f"a tuple of three fractions of the mean wind speed in [0, {MAX_GUST_FRACTION:g}] "
+            "(0.25 is a gust std of a quarter of the mean)",
+        )
+        strongest = self.max_speed
+        _require(
+            all(
+                s + f * strongest <= MAX_GUST_STD
+                for s, f in zip(self.gust_std, self.gust_fraction, strict=True)
+            ),
+            "gust_fraction",
+            self.gust_fraction,
+            f"fractions for which gust_std + gust_fraction * (the strongest mean wind, "
+            f"{strongest:g} m/s) stays within {MAX_GUST_STD} m/s per axis; lower "
+            "gust_fraction, gust_std or the wind speed",
+        )
+        _validate_probability(self.probability)
+
+    @property
+    def max_speed(self) -> float:
+        """The strongest mean wind speed an episode can have [m/s]."""
+        if self.speed_range is not None:
+            return float(self.speed_range[1])
+        return math.hypot(*self.mean)
 
     @property
     def gusty(self) -> bool:
         """True when any gust component is on (then every step draws from np_random)."""
-        return any(v > 0 for v in self.gust_std)
+        scaled = self.max_speed > 0 and any(v > 0 for v in self.gust_fraction)
+        return scaled or any(v > 0 for v in self.gust_std)
 
     @property
     def enabled(self) -> bool:
@@ -426,8 +515,10 @@ class SensorFaultConfig:
     """Lidar faults of an episode, on top of ``LidarConfig``'s range noise and dropout.
 
     Every fault is off by default; when all are off nothing is drawn from ``np_random``.
-    Applied to the noiseless scan in this order, then the range noise and dropout of
-    :class:`LidarConfig` act on what is left:
+    The severities ``dead_sector``, ``clutter_probability``, ``range_noise_std`` and
+    ``dropout`` are each a number or a (low, high) range drawn uniformly per episode
+    (:data:`Severity`), like ``max_range_scale``. Applied to the noiseless scan in this
+    order, then the range noise and dropout act on what is left:
 
     1. a lower maximum range: the episode's sensing range is ``max_range_scale`` (drawn
        uniformly from the pair at reset) times ``LidarConfig.max_range``; returns beyond
@@ -439,7 +530,19 @@ class SensorFaultConfig:
        beams, chosen uniformly with replacement, see a return at a range drawn uniformly
        from ``clutter_range``, kept when it is nearer than the beam's reading (and the
        beam is alive and the range within the sensing range); the draws are made for
-       blocks of scans at once (:class:`uav_nav_gym.sensors.LidarFaults`).
+       blocks of scans at once (:class:`uav_nav_gym.sensors.LidarFaults`);
+    4. extra range noise and dropout of the episode, on top of :class:`LidarConfig`'s (which
+       a pilot knows from its spec; these it does not): the episode's noise standard
+       deviation is ``hypot(LidarConfig.range_noise_std, range_noise_std)`` (independent
+       Gaussians) and its dropout ``1 - (1 - LidarConfig.dropout) (1 - dropout)``
+       (independent losses), applied as :class:`LidarConfig`'s are.
+
+    At reset the episode's faults are drawn in this order: (with ``probability`` below 1)
+    one uniform ``u``, and the episode has faults only if ``u < probability``, otherwise
+    it draws nothing else for them and flies the nominal lidar; then the range scale (if
+    its low < high), each severity given as a range with low < high (dead sector,
+    clutter probability, range noise, dropout), and the dead sector's centre (if the
+    dead sector can be wider than 0).
 
     A lost or dead beam reads as "no return" exactly like free space: hit 0, the point at
     the nominal ``LidarConfig.max_range`` along the beam, so a pilot cannot tell a fault
@@ -452,12 +555,18 @@ class SensorFaultConfig:
         clutter_probability: chance per beam per scan of a spurious return, in [0, 1).
         clutter_range: (low, high) range of a spurious return [m], 0 <= low <= high <=
             ``LidarConfig.max_range`` (checked by ``EnvConfig``).
+        range_noise_std: the episode's extra Gaussian range noise [m], >= 0; 0 is off.
+        dropout: the episode's extra chance that a return is lost, in [0, 1); 0 is off.
+        probability: chance in [0, 1] that an episode has these faults (1: every episode).
     """
 
     max_range_scale: tuple[float, float] = (1.0, 1.0)
-    dead_sector: float = 0.0
-    clutter_probability: float = 0.0
+    dead_sector: float | tuple[float, float] = 0.0
+    clutter_probability: float | tuple[float, float] = 0.0
     clutter_range: tuple[float, float] = (0.2, 1.0)
+    range_noise_std: float | tuple[float, float] = 0.0
+    dropout: float | tuple[float, float] = 0.0
+    probability: float = 1.0
 
     def __post_init__(self) -> None:
         _require(
@@ -469,17 +578,17 @@ class SensorFaultConfig:
             self.max_range_scale,
             "a (low, high) pair with 0 < low <= high <= 1; (1.0, 1.0) is off",
         )
-        _require(
-            _is_number(self.dead_sector) and 0 <= self.dead_sector < 2 * math.pi,
-            "dead_sector",
+        _validate_severity(
             self.dead_sector,
-            "an azimuth width in [0, 2 pi) rad; 0 is off",
+            "dead_sector",
+            lambda v: 0 <= v < 2 * math.pi,
+            "an azimuth width in [0, 2 pi) rad",
         )
-        _require(
-            _is_number(self.clutter_probability) and 0 <= self.clutter_probability < 1,
-            "clutter_probability",
+        _validate_severity(
             self.clutter_probability,
-            "a probability in [0, 1); 0 is off",
+            "clutter_probability",
+            lambda v: 0 <= v < 1,
+            "a probability in [0, 1)",
         )
         _require(
             isinstance(self.clutter_range, tuple)
@@ -490,19 +599,29 @@ class SensorFaultConfig:
             self.clutter_range,
             "a (low, high) pair of ranges with 0 <= low <= high [m]",
         )
+        _validate_severity(
+            self.range_noise_std,
+            "range_noise_std",
+            lambda v: v >= 0,
+            "a finite standard deviation >= 0 m",
+        )
+        _validate_severity(self.dropout, "dropout", lambda v: 0 <= v < 1, "a probability in [0, 1)")
+        _validate_probability(self.probability)
 
     @property
     def enabled(self) -> bool:
-        """True when any fault is on."""
-        return (
-            self.max_range_scale != (1.0, 1.0)
-            or self.dead_sector > 0
-            or self.clutter_probability > 0
+        """True when any fault can be on in an episode."""
+        severities = (self.dead_sector, self.clutter_probability, self.range_noise_std,
+                      self.dropout)  # fmt: skip
+        return self.max_range_scale != (1.0, 1.0) or any(
+            severity_range(v)[1] > 0 for v in severities
         )
 
 
 MAX_MISMATCH = 0.5
 """Upper bound of a relative model-mismatch bound (+-50%)."""
+MISMATCH_PARAMETERS: tuple[str, ...] = ("mass", "drag", "thrust", "attitude_time_constant")
+"""The perturbed parameters of :class:`MismatchConfig`, in the order they are drawn."""
 
 
 @dataclass(frozen=True)
@@ -517,30 +636,45 @@ class MismatchConfig:
     nominal :class:`VehicleConfig`: that is what a pilot believes. The true values of an
     episode are ``env.unwrapped.true_vehicle`` (measurement side only).
 
+    Each bound is a number or a (low, high) range (:data:`Severity`): a range draws the
+    episode's bound uniformly from it first (in the same parameter order, each range with
+    low < high), then the ``u`` as for fixed bounds. A fixed bound ``b`` already gives a
+    relative error uniform in ``[-b, b]``; a bound drawn from ``(0, B)`` gives errors that
+    cluster near 0 (``P(|error| > x) = 1 - x/B - (x/B) ln(B/x)``), for a curriculum that
+    mostly flies near-nominal vehicles. With ``probability`` below 1, one uniform ``u0`` is
+    drawn before all of these and the episode is perturbed only if ``u0 < probability``
+    (otherwise it flies the nominal vehicle and draws nothing else for the mismatch).
+
     Attributes:
         mass, drag, thrust, attitude_time_constant: relative bounds in [0, 0.5]
-            (0.2 is +-20%).
+            (0.2 is +-20%), or (low, high) ranges of bounds.
+        probability: chance in [0, 1] that an episode is perturbed (1: every episode).
     """
 
-    mass: float = 0.0
-    drag: float = 0.0
-    thrust: float = 0.0
-    attitude_time_constant: float = 0.0
+    mass: float | tuple[float, float] = 0.0
+    drag: float | tuple[float, float] = 0.0
+    thrust: float | tuple[float, float] = 0.0
+    attitude_time_constant: float | tuple[float, float] = 0.0
+    probability: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("mass", "drag", "thrust", "attitude_time_constant"):
-            value = getattr(self, name)
-            _require(
-                _is_number(value) and 0 <= value <= MAX_MISMATCH,
+        for name in MISMATCH_PARAMETERS:
+            _validate_severity(
+                getattr(self, name),
                 name,
-                value,
+                lambda v: 0 <= v <= MAX_MISMATCH,
                 f"a relative bound in [0, {MAX_MISMATCH}] (0.2 is +-20%)",
             )
+        _validate_probability(self.probability)
+
+    def upper(self, name: str) -> float:
+        """The largest bound parameter ``name`` can have in an episode."""
+        return severity_range(getattr(self, name))[1]
 
     @property
     def enabled(self) -> bool:
-        """True when any parameter is perturbed."""
-        return any(v > 0 for v in (self.mass, self.drag, self.thrust, self.attitude_time_constant))
+        """True when any parameter can be perturbed."""
+        return any(self.upper(name) > 0 for name in MISMATCH_PARAMETERS)
 
 
 @dataclass(frozen=True)
@@ -563,8 +697,13 @@ class EnvConfig:
         action_delay: actuation delay [s]: each action takes effect this long after it is
             given, rounded up to a whole physics substep (``control_period / substeps``);
             until then the previous command acts (hover, level, at the start). 0 is off.
+            A (low, high) range draws the episode's delay uniformly in seconds at reset
+            (after the faults), then rounds it up the same way (:data:`Severity`).
             The evaluation can override it for one action with
             ``env.unwrapped.delay_next_action(seconds)``.
+        action_delay_probability: chance in [0, 1] that an episode has the delay (1:
+            every episode, nothing drawn; below 1 one uniform is drawn at reset before the
+            delay, and an episode without it flies every action at once).
         mismatch: per-episode model mismatch (:class:`MismatchConfig`), off by default;
             ``env.vehicle_spec`` keeps the nominal vehicle.
     """
@@ -582,8 +721,9 @@ class EnvConfig:
     target_speed: float | tuple[float, float] = 1.0
     wind: WindConfig = field(default_factory=WindConfig)
     sensor_faults: SensorFaultConfig = field(default_factory=SensorFaultConfig)
-    action_delay: float = 0.0
+    action_delay: float | tuple[float, float] = 0.0
     mismatch: MismatchConfig = field(default_factory=MismatchConfig)
+    action_delay_probability: float = 1.0
 
     def __post_init__(self) -> None:
         for name, kind in (
@@ -654,12 +794,13 @@ class EnvConfig:
         ):
             value = getattr(self, name)
             _require(isinstance(value, kind), name, value, f"a {kind.__name__}")
-        _require(
-            _is_number(self.action_delay) and 0 <= self.action_delay <= self.time_limit,
-            "action_delay",
+        _validate_severity(
             self.action_delay,
-            f"a delay in [0, time_limit = {self.time_limit}] s (0 is off)",
+            "action_delay",
+            lambda v: 0 <= v <= self.time_limit,
+            f"a delay in [0, time_limit = {self.time_limit}] s",
         )
+        _validate_probability(self.action_delay_probability, "action_delay_probability")
         reach = self.lidar.max_range
         _require(
             self.sensor_faults.clutter_range[1] <= reach,
@@ -668,8 +809,8 @@ class EnvConfig:
             f"ranges within the lidar's max_range ({reach} m)",
         )
         # The weakest, heaviest vehicle the bounds allow must still be able to hover.
-        heaviest = (1 + self.mismatch.mass) * self.vehicle.hover_thrust
-        weakest = (1 - self.mismatch.thrust) * self.vehicle.max_thrust
+        heaviest = (1 + self.mismatch.upper("mass")) * self.vehicle.hover_thrust
+        weakest = (1 - self.mismatch.upper("thrust")) * self.vehicle.max_thrust
         _require(
             weakest > heaviest,
             "mismatch",
@@ -685,16 +826,30 @@ class EnvConfig:
         return self.control_period / self.substeps
 
     @property
+    def action_delay_range(self) -> tuple[float, float]:
+        """(low, high) actuation delay [s]; low == high for a fixed delay."""
+        return severity_range(self.action_delay)
+
+    @property
     def action_delay_substeps(self) -> int:
-        """``action_delay`` in whole physics substeps, rounded up."""
-        return delay_substeps(self.action_delay, self.substep_duration)
+        """A fixed ``action_delay`` in whole physics substeps, rounded up.
+
+        Raises:
+            ValueError: ``action_delay`` is a range (each episode draws its own delay:
+                read ``env.unwrapped.action_delay_substeps`` after reset).
+        """
+        low, high = self.action_delay_range
+        if low != high:
+            raise ValueError(
+                f"action_delay={self.action_delay!r} is a range: each episode draws its own "
+                "delay; read env.unwrapped.action_delay_substeps after reset."
+            )
+        return delay_substeps(low, self.substep_duration)
 
     @property
     def target_speed_range(self) -> tuple[float, float]:
         """(low, high) commanded cruise speed [m/s]; low == high for a fixed speed."""
-        if isinstance(self.target_speed, tuple):
-            return (float(self.target_speed[0]), float(self.target_speed[1]))
-        return (float(self.target_speed), float(self.target_speed))
+        return severity_range(self.target_speed)
 
     @property
     def substeps(self) -> int:
@@ -749,3 +904,85 @@ def preset(name: str) -> EnvConfig:
 def with_forest(config: EnvConfig, **changes: object) -> EnvConfig:
     """A copy of ``config`` whose forest has ``changes`` applied (validated)."""
     return replace(config, forest=replace(config.forest, **changes))
+
+
+ROBUST_TRAINING_PROBABILITY = 0.5
+"""Chance that a robust-training episode has each option, independently of the others."""
+ROBUST_WIND_SPEED = (0.0, 3.0)
+"""Mean wind speed of robust training [m/s], uniform, random direction."""
+ROBUST_GUST_FRACTION = (0.25, 0.25, 0.125)
+"""Gust std per world axis per m/s of mean wind (the ``robust`` suite's wind gusts)."""
+ROBUST_GUST_TIME_CONSTANT = 1.0
+"""Gust correlation time of robust training [s] (the ``robust`` suite's)."""
+ROBUST_RANGE_SCALE = (0.7, 1.0)
+"""Lidar range cut of robust training: from none to the suite's moderate 70% [-]."""
+ROBUST_DEAD_SECTOR = (0.0, math.radians(60.0))
+"""Dead azimuth sector of robust training [rad]: up to the suite's moderate 60 degrees."""
+ROBUST_CLUTTER = (0.0, 0.005)
+"""Spurious returns per beam per scan: up to the suite's moderate 0.5%."""
+ROBUST_CLUTTER_RANGE = (0.2, 1.5)
+"""Range of a spurious return [m] (the suite's)."""
+ROBUST_RANGE_NOISE = (0.0, 0.02)
+"""Extra lidar range noise std [m]: up to the suite's moderate 2 cm."""
+ROBUST_DROPOUT = (0.0, 0.05)
+"""Extra lidar dropout: up to the suite's moderate 5%."""
+ROBUST_DELAY = (0.0, 0.1)
+"""Actuation delay of robust training [s]: up to the suite's 100 ms."""
+ROBUST_MISMATCH = 0.3
+"""Relative bound of every mismatched parameter: errors uniform in +-30%."""
+
+
+def robust_training_config(base: EnvConfig | None = None) -> EnvConfig:
+    """``base`` (the ``default`` preset if None) under the robust training distribution.
+
+    Every robustness option is on in an episode with chance
+    :data:`ROBUST_TRAINING_PROBABILITY` (0.5), independently, and then at a severity drawn
+    per episode from ``env.np_random``, from none up to at least what the ``robust`` suite
+    flies at the PPO's targets (wind 2 m/s, moderate faults, 50 ms latency, +-20%
+    mismatch):
+
+    - wind: mean speed ~ U(0, 3) m/s from a uniform direction, gusts of 25% / 25% / 12.5%
+      of the mean speed (x, y, z std), 1 s correlation time;
+    - lidar faults: range cut to U(0.7, 1) of nominal, dead sector U(0, 60) degrees,
+      clutter U(0, 0.5%) of the beams per scan at 0.2-1.5 m, extra range noise U(0, 2)
+      cm and dropout U(0, 5%);
+    - actuation delay: U(0, 100) ms, rounded up to the 10 ms substep;
+    - model mismatch: mass, drag, thrust and attitude time constant each within +-30%
+      (uniform; the bound is fixed, so the error is uniform, not clustered near 0).
+
+    Half the episodes have each option, so each is learnt against the nominal world
+    beside it: 1 episode in 16 is fully nominal, 4 in 16 have one option alone (what the
+    ``robust`` suite flies), and the rest combine them; with severities from 0 up, many
+    are mild. The forest, vehicle, lidar, reward and target speed of ``base`` are kept;
+    its robustness options are replaced. The constants ``ROBUST_*`` of this module name
+    every number.
+    """
+    config = base if base is not None else EnvConfig()
+    chance = ROBUST_TRAINING_PROBABILITY
+    wind = WindConfig(
+        speed_range=ROBUST_WIND_SPEED,
+        gust_fraction=ROBUST_GUST_FRACTION,
+        gust_time_constant=ROBUST_GUST_TIME_CONSTANT,
+        probability=chance,
+    )
+    faults = SensorFaultConfig(
+        max_range_scale=ROBUST_RANGE_SCALE,
+        dead_sector=ROBUST_DEAD_SECTOR,
+        clutter_probability=ROBUST_CLUTTER,
+        clutter_range=ROBUST_CLUTTER_RANGE,
+        range_noise_std=ROBUST_RANGE_NOISE,
+        dropout=ROBUST_DROPOUT,
+        probability=chance,
+    )
+    bound = ROBUST_MISMATCH
+    mismatch = MismatchConfig(
+        mass=bound, drag=bound, thrust=bound, attitude_time_constant=bound, probability=chance
+    )
+    return replace(
+        config,
+        wind=wind,
+        sensor_faults=faults,
+        action_delay=ROBUST_DELAY,
+        action_delay_probability=chance,
+        mismatch=mismatch,
+    )

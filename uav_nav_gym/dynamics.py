@@ -26,7 +26,8 @@ import numpy as np
 from numba import njit
 
 from uav_nav_gym.actions import AttitudeCommand
-from uav_nav_gym.config import MismatchConfig, VehicleConfig
+from uav_nav_gym.config import MISMATCH_PARAMETERS, MismatchConfig, VehicleConfig
+from uav_nav_gym.randomization import draw_severity
 
 STATE_DIM = 9
 POSITION_SLICE = slice(0, 3)
@@ -104,18 +105,23 @@ def perturbed_parameters(
 ) -> PhysicalParameters:
     """One episode's true vehicle: each parameter ``nominal * (1 + bound * u)``.
 
-    Draws four ``u ~ U(-1, 1)`` (mass, drag, thrust, attitude time constant) from ``rng``
-    when ``mismatch`` is on, nothing otherwise (then the nominal parameters).
+    When ``mismatch`` is on, draws from ``rng`` each bound given as a range (mass, drag,
+    thrust, attitude time constant; :func:`uav_nav_gym.randomization.draw_severity`), then
+    four ``u ~ U(-1, 1)`` in the same order; nothing otherwise (then the nominal
+    parameters). Whether the episode is perturbed at all (``mismatch.probability``) is
+    the caller's draw.
     """
     if not mismatch.enabled:
         return nominal_parameters(vehicle)
+    mass, drag, thrust, tau = (
+        draw_severity(getattr(mismatch, name), rng) for name in MISMATCH_PARAMETERS
+    )
     u = rng.uniform(-1.0, 1.0, size=4)
     return PhysicalParameters(
-        mass=vehicle.mass * (1.0 + mismatch.mass * u[0]),
-        drag=np.asarray(vehicle.drag, dtype=np.float64) * (1.0 + mismatch.drag * u[1]),
-        thrust_scale=1.0 + mismatch.thrust * u[2],
-        attitude_time_constant=vehicle.attitude_time_constant
-        * (1.0 + mismatch.attitude_time_constant * u[3]),
+        mass=vehicle.mass * (1.0 + mass * u[0]),
+        drag=np.asarray(vehicle.drag, dtype=np.float64) * (1.0 + drag * u[1]),
+        thrust_scale=1.0 + thrust * u[2],
+        attitude_time_constant=vehicle.attitude_time_constant * (1.0 + tau * u[3]),
     )
 
 

@@ -118,9 +118,10 @@ from gymnasium import spaces
 
 from uav_nav_gym import dynamics, rewards, sensors, simulation, world
 from uav_nav_gym.actions import action_to_command, validate_action
-from uav_nav_gym.config import MAX_TARGET_SPEED, EnvConfig, delay_substeps
+from uav_nav_gym.config import MAX_TARGET_SPEED, EnvConfig, LidarConfig, delay_substeps
 from uav_nav_gym.config import preset as preset_config
 from uav_nav_gym.latency import ActuationQueue
+from uav_nav_gym.randomization import draw_severity, episode_has
 from uav_nav_gym.spec import VehicleSpec
 from uav_nav_gym.wind import WindField
 
@@ -183,7 +184,8 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._wind: WindField | None = None
         self._faults: sensors.LidarFaults | None = None
         self._actuation: ActuationQueue | None = None
-        self._delay = self.config.action_delay_substeps
+        self._noise: LidarConfig | None = None  # the scans' noise model (lidar + faults)
+        self._delay = 0  # this episode's actuation delay [substeps]
         self._next_delay: int | None = None
         # Row j: the command acting over substep j of the coming (then the last) period.
         self._commands = np.zeros((self._substeps, 4))
@@ -390,6 +392,12 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return self._next_delay
 
     @property
+    def action_delay_substeps(self) -> int:
+        """This episode's actuation delay in physics substeps (``config.action_delay``,
+        drawn at reset when it is a range; 0 in an episode without the delay)."""
+        return self._delay
+
+    @property
     def true_vehicle(self) -> dynamics.PhysicalParameters:
         """The vehicle this episode really flies (mass, drag, thrust scale, attitude time
         constant); differs from ``vehicle_spec`` under ``config.mismatch``. Measurement
@@ -412,26 +420,38 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def _draw_target_speed(self) -> float:
         # Drawn after the forest so a speed range leaves each seed's forest unchanged, and
         # not at all for a fixed speed so its random stream is the one of earlier versions.
-        low, high = self.config.target_speed_range
-        if low == high:
-            return low
-        return float(self.np_random.uniform(low, high))
+        return draw_severity(self.config.target_speed, self.np_random)
 
     def _draw_conditions(self) -> None:
         # Drawn after the forest and the target speed, in this order, each only when its
-        # option is on, so with every option off the random stream is unchanged.
+        # option is on (uav_nav_gym.randomization: whether the episode has it, then its
+        # severities and random parts), so with every option off the stream is unchanged.
         config = self.config
         rng = self.np_random
+        wind, mismatch, faults = config.wind, config.mismatch, config.sensor_faults
         self._wind = (
-            WindField(config.wind, config.substep_duration, self._substeps, rng)
-            if config.wind.enabled
+            WindField(wind, config.substep_duration, self._substeps, rng)
+            if episode_has(wind.enabled, wind.probability, rng)
             else None
         )
-        self._true = dynamics.perturbed_parameters(config.vehicle, config.mismatch, rng)
+        self._true = (
+            dynamics.perturbed_parameters(config.vehicle, mismatch, rng)
+            if episode_has(mismatch.enabled, mismatch.probability, rng)
+            else dynamics.nominal_parameters(config.vehicle)
+        )
         self._faults = (
-            sensors.draw_faults(config.sensor_faults, config.lidar, self._body_directions, rng)
-            if config.sensor_faults.enabled
+            sensors.draw_faults(faults, config.lidar, self._body_directions, rng)
+            if episode_has(faults.enabled, faults.probability, rng)
             else None
+        )
+        self._noise = sensors.episode_noise(config.lidar, self._faults)
+        delayed = episode_has(
+            config.action_delay_range[1] > 0, config.action_delay_probability, rng
+        )
+        self._delay = (
+            delay_substeps(draw_severity(config.action_delay, rng), config.substep_duration)
+            if delayed
+            else 0
         )
         self._actuation = None
         self._next_delay = None
@@ -480,9 +500,9 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 faults.kernel_parameters,
                 faults.clutter_draws(lidar.num_rays, self.np_random),
             )
-        if lidar.range_noise_std > 0 or lidar.dropout > 0:
+        if self._noise is not None:
             points, hits = sensors.apply_noise(
-                ranges, hits, lidar, self._body_directions, self.np_random
+                ranges, hits, self._noise, self._body_directions, self.np_random
             )
         # The position is clipped only on the step that leaves the volume (which
         # terminates), so the observation always lies inside observation_space.

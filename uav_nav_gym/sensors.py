@@ -16,12 +16,14 @@ Speed: :func:`scan` runs the rotation, culling and casting in one compiled call
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from uav_nav_gym.config import LidarConfig, SensorFaultConfig
+from uav_nav_gym.config import LidarConfig, SensorFaultConfig, severity_range
+from uav_nav_gym.randomization import draw_severity
 
 __all__ = [
     "FaultParameters",
@@ -448,6 +450,9 @@ class LidarFaults:
         sensed_range: the episode's true sensing range [m] (<= the nominal max range).
         clutter_probability: chance per beam per scan of a spurious return.
         clutter_range: (low, high) range of a spurious return [m].
+        dead_sector: the episode's dead sector width [rad] (0: none).
+        range_noise_std: the episode's extra range noise std [m], on top of the lidar's.
+        dropout: the episode's extra dropout, on top of the lidar's.
         parameters: the fixed faults as :func:`faulty_scan_into` takes them
             (``kernel_parameters``: the same as a plain tuple).
     """
@@ -458,11 +463,17 @@ class LidarFaults:
         sensed_range: float,
         clutter_probability: float,
         clutter_range: tuple[float, float],
+        dead_sector: float = 0.0,
+        range_noise_std: float = 0.0,
+        dropout: float = 0.0,
     ) -> None:
         self.dead = dead
         self.sensed_range = sensed_range
         self.clutter_probability = clutter_probability
         self.clutter_range = clutter_range
+        self.dead_sector = dead_sector
+        self.range_noise_std = range_noise_std
+        self.dropout = dropout
         self.parameters = FaultParameters(
             sensed_range=float(sensed_range),
             dead=dead,
@@ -536,22 +547,51 @@ def draw_faults(
     rng: np.random.Generator,
 ) -> LidarFaults:
     """The faults of one episode, drawn at reset: the range scale (only if its low <
-    high), then the dead sector's centre azimuth (only if ``dead_sector > 0``)."""
+    high), each severity given as a range (dead sector width, clutter probability, range
+    noise, dropout; :func:`uav_nav_gym.randomization.draw_severity`), then the dead
+    sector's centre azimuth (only if the dead sector can be wider than 0). Whether the
+    episode has faults at all (``faults.probability``) is the caller's draw."""
     low, high = faults.max_range_scale
     scale = float(rng.uniform(low, high)) if low < high else low
+    width, clutter, noise, dropout = (
+        draw_severity(value, rng)
+        for value in (
+            faults.dead_sector, faults.clutter_probability, faults.range_noise_std,
+            faults.dropout,
+        )
+    )  # fmt: skip
     dead = np.zeros(body_directions.shape[0], dtype=np.bool_)
-    if faults.dead_sector > 0:
+    if severity_range(faults.dead_sector)[1] > 0:
         centre = float(rng.uniform(0.0, 2.0 * math.pi))
         azimuth = np.arctan2(body_directions[:, 1], body_directions[:, 0])
         # Angular distance to the centre, wrapped to [0, pi].
         offset = np.abs((azimuth - centre + math.pi) % (2.0 * math.pi) - math.pi)
-        dead = offset <= faults.dead_sector / 2
+        dead = offset <= width / 2
     return LidarFaults(
         dead=dead,
         sensed_range=scale * lidar.max_range,
-        clutter_probability=faults.clutter_probability,
+        clutter_probability=clutter,
         clutter_range=faults.clutter_range,
+        dead_sector=width,
+        range_noise_std=noise,
+        dropout=dropout,
     )
+
+
+def episode_noise(lidar: LidarConfig, faults: LidarFaults | None) -> LidarConfig | None:
+    """The sensor whose range noise and dropout an episode's scans get (:func:`apply_noise`):
+    ``lidar`` itself, or, when the episode's faults add noise or dropout, ``lidar`` with
+    the two combined (std ``hypot(lidar's, faults')``, dropout ``1 - (1 - lidar's)
+    (1 - faults')``); None when the scans are noiseless (then nothing is drawn per scan).
+    """
+    if faults is not None and (faults.range_noise_std > 0 or faults.dropout > 0):
+        lidar = replace(
+            lidar,
+            range_noise_std=math.hypot(lidar.range_noise_std, faults.range_noise_std),
+            # 1 - (1 - a)(1 - b), written so that b = 0 gives a and a = 0 gives b exactly.
+            dropout=lidar.dropout + faults.dropout - lidar.dropout * faults.dropout,
+        )
+    return lidar if lidar.range_noise_std > 0 or lidar.dropout > 0 else None
 
 
 @numba.njit(cache=True)

@@ -8,13 +8,16 @@ give the same observations, rewards, dones and infos, bit for bit; see
 machine: see ``benchmarks/bench_training.py``.
 
 What stays per env: ``reset`` (forest generation is Python and runs once per episode,
-and so do the draws of the robustness options: wind, model mismatch, sensor faults), and
-the per-step draws (gusts, clutter, lidar noise) from each env's own ``np_random`` in the
-same order as :class:`~uav_nav_gym.env.UAVForestEnv`; an actuation delay runs through
-each env's own command queue. ``delay_next_action`` is not supported here (the batch flies
-``config.action_delay``). The sub-envs' own ``step`` is never called:
-their vehicle state lives in this class between resets, so read per-env state from the
-infos, not from the sub-envs. Their forest, spaces and wrapper methods (for example a
+and so do the draws of the robustness options: whether the episode has each, its
+severities, wind, model mismatch, sensor faults, delay; :mod:`uav_nav_gym.randomization`),
+and the per-step draws (gusts, clutter, lidar noise) from each env's own ``np_random`` in
+the same order as :class:`~uav_nav_gym.env.UAVForestEnv`; an actuation delay runs through
+each env's own command queue. So the same seeds give the same episodes' draws here and in
+the single env, and an episode that drew an option off flies nominal for it here too.
+``delay_next_action`` is not supported here (the batch flies each episode's
+``config.action_delay``). The sub-envs' own ``step`` is never called: their vehicle
+state lives in this class between resets, so read per-env state from the infos, not
+from the sub-envs. Their forest, spaces and wrapper methods (for example a
 curriculum's ``set_density`` through ``env_method``) work as usual.
 
 Episode statistics (``info["episode"]``) come from SB3's ``VecMonitor`` on top, not from
@@ -48,7 +51,7 @@ from uav_nav_gym.env import COLLISION_SAMPLE_SPACING, VELOCITY_BOUND, UAVForestE
 _SHARED_FIELDS: tuple[str, ...] = (
     "vehicle", "lidar", "reward", "control_period", "physics_rate", "time_limit",
     "goal_radius", "flight_volume",
-    "wind", "sensor_faults", "action_delay", "mismatch",
+    "wind", "sensor_faults", "action_delay", "mismatch", "action_delay_probability",
 )  # fmt: skip
 
 
@@ -128,7 +131,6 @@ class BatchedVecEnv(DummyVecEnv):
         self._goals = np.zeros((n, 3))
         self._tree_counts = np.zeros(n, dtype=np.int64)
         self._trees = np.zeros((n, 1, 4))
-        self._noisy = config.lidar.range_noise_std > 0 or config.lidar.dropout > 0
         # Each env's true vehicle (model mismatch) and command rows per substep.
         substeps = config.substeps
         self._mass = np.full(n, config.vehicle.mass)
@@ -310,7 +312,7 @@ class BatchedVecEnv(DummyVecEnv):
         config = self._config
         n = self.num_envs
         rows = self._commands
-        if config.action_delay > 0:
+        if config.action_delay_range[1] > 0:  # each env flies its episode's delay
             for index, base in enumerate(self._bases):
                 base._schedule(tuple(commands[index].tolist()), rows[index])
         else:
@@ -319,8 +321,8 @@ class BatchedVecEnv(DummyVecEnv):
         if config.wind.enabled:
             wind = np.empty_like(self._wind)  # fresh: the infos hold views of it
             for index, base in enumerate(self._bases):
-                assert base._wind is not None
-                wind[index] = base._wind.advance(base.np_random)
+                # An episode that drew no wind (WindConfig.probability) flies in still air.
+                wind[index] = 0.0 if base._wind is None else base._wind.advance(base.np_random)
         physics = _Physics(
             states=self._states.copy(),
             acceleration=np.empty((n, 3)),
@@ -367,17 +369,16 @@ class BatchedVecEnv(DummyVecEnv):
         # The infos hold views of physics.states; resets write into the copy kept here.
         self._states = physics.states.copy()
         self._steps += 1
-        if config.sensor_faults.enabled:
-            for index, base in enumerate(self._bases):
-                assert base._faults is not None
+        for index, base in enumerate(self._bases):
+            # Each env's episode draws (faults or not, their noise) as the single env's.
+            if base._faults is not None:
                 base._faults.apply(
                     physics.ranges[index], hits[index], points[index], config.lidar,
                     self._directions, base.np_random,
                 )  # fmt: skip
-        if self._noisy:
-            for index, base in enumerate(self._bases):
+            if base._noise is not None:
                 points[index], hits[index] = sensors.apply_noise(
-                    physics.ranges[index], hits[index], config.lidar, self._directions,
+                    physics.ranges[index], hits[index], base._noise, self._directions,
                     base.np_random,
                 )  # fmt: skip
         return physics

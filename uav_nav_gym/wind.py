@@ -8,7 +8,9 @@ substep ``dt``: ``g_{j+1} = a g_j + sigma sqrt(1 - a^2) n_j``, ``a = exp(-dt / T
 ``exp(-|lag| / T)``, variance ``sigma^2``). Substep ``j`` flies in ``mean + g_j``.
 
 All draws come from the env's ``np_random``, in a fixed order: at reset the mean's speed
-and direction (only for a speed range) then the first gust (only with gusts); with gusts,
+and direction (only for a speed range) then the first gust (only with gusts; its standard
+deviation per axis is ``gust_std + gust_fraction * |mean|``, fixed for the episode); with
+gusts,
 at the first step of every block of ``GUST_BLOCK`` control periods, the
 ``(GUST_BLOCK * substeps, 3)`` standard normals of the whole block (one draw and one
 compiled call per block instead of per step keeps the env's throughput). Without wind
@@ -67,9 +69,14 @@ class WindField:
             mean = np.array([speed * math.cos(heading), speed * math.sin(heading), 0.0])
         else:
             mean = np.asarray(config.mean, dtype=np.float64)
+            speed = math.hypot(*config.mean)
         self.mean: np.ndarray = mean
         """(3,) this episode's mean wind [m/s], world frame."""
         std = np.asarray(config.gust_std, dtype=np.float64)
+        if any(config.gust_fraction):
+            std = std + np.asarray(config.gust_fraction, dtype=np.float64) * speed
+        self.gust_std: np.ndarray = std
+        """(3,) this episode's stationary gust standard deviation per world axis [m/s]."""
         self._gusty = config.gusty
         self._gust = std * rng.standard_normal(3) if self._gusty else np.zeros(3)
         decay = math.exp(-substep_duration / config.gust_time_constant)
