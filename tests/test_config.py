@@ -195,6 +195,7 @@ OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
             "time",
             "speed",
             "energy",
+            "action_rate",
         )
     },
     "RewardConfig.proximity_distance": _at_most(0.0),

@@ -229,7 +229,7 @@ def test_reward_is_the_sum_of_its_terms_and_info_keys_are_stable():
         )
         assert info.keys() == reset_info.keys()
         terms = [v for k, v in info.items() if k.startswith("reward_")]
-        assert len(terms) == 8
+        assert len(terms) == 9  # progress ... energy, action_rate
         assert reward == sum(terms)
         if terminated or truncated:
             break

@@ -180,17 +180,20 @@ def test_rendering_is_refused_with_an_explanation():
 
 
 def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
-    weights = RewardConfig(proximity=0.3, control_effort=0.05, speed=0.4, energy=0.3)
+    weights = RewardConfig(
+        proximity=0.3, control_effort=0.05, speed=0.4, energy=0.3, action_rate=0.2
+    )
     rng = np.random.default_rng(5)
     n = 200
     previous, now = rng.uniform(0, 30, n), rng.uniform(0, 30, n)
     reached, failed = rng.random(n) < 0.2, rng.random(n) < 0.2
     actions, clearance = rng.uniform(-1, 1, (n, 4)), rng.uniform(-0.5, 2.0, n)
     speed, target = rng.uniform(0, 6, n), rng.uniform(0.1, 5, n)
-    rotor = rng.uniform(0, 8, n)
+    rotor, before = rng.uniform(0, 8, n), rng.uniform(-1, 1, (n, 4))
     batch = rewards.reward_terms_batch(
-        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1, rotor
-    )
+        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1, rotor,
+        before,
+    )  # fmt: skip
     for b in range(n):
         single = rewards.reward_terms(
             weights,
@@ -204,6 +207,7 @@ def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
             target[b],
             0.1,
             rotor[b],
+            before[b],
         )
         assert {name: batch[name][b] for name in single} == single
 

@@ -351,6 +351,9 @@ class RewardConfig:
             commanded speed (its model card).
         energy: penalty per m/s^2 of the step's rotor acceleration beyond hovering, the
             step's share of the paper's energy metric (0: off, the default).
+        action_rate: penalty per unit of squared change of the normalised action between
+            two steps, ``|a_t - a_(t-1)|^2`` (the first step against action 0, hover),
+            against jerky flight (0: off, the default; see :mod:`uav_nav_gym.rewards`).
     """
 
     progress: float = 1.0
@@ -362,11 +365,12 @@ class RewardConfig:
     time: float = 0.0
     speed: float = 2.0
     energy: float = 0.0
+    action_rate: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
             "progress", "success", "collision", "control_effort", "proximity", "time", "speed",
-            "energy",
+            "energy", "action_rate",
         ):  # fmt: skip
             value = getattr(self, name)
             _require(_is_number(value) and value >= 0, name, value, "a finite weight >= 0")

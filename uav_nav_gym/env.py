@@ -117,7 +117,7 @@ import numpy as np
 from gymnasium import spaces
 
 from uav_nav_gym import dynamics, rewards, sensors, simulation, world
-from uav_nav_gym.actions import action_to_command, validate_action
+from uav_nav_gym.actions import ACTION_DIM, action_to_command, validate_action
 from uav_nav_gym.config import MAX_TARGET_SPEED, EnvConfig, LidarConfig, delay_substeps
 from uav_nav_gym.config import preset as preset_config
 from uav_nav_gym.latency import ActuationQueue
@@ -187,6 +187,8 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._noise: LidarConfig | None = None  # the scans' noise model (lidar + faults)
         self._delay = 0  # this episode's actuation delay [substeps]
         self._next_delay: int | None = None
+        # The last action given (the action-rate reward term's reference): hover at reset.
+        self._previous_action = np.zeros(ACTION_DIM)
         # Row j: the command acting over substep j of the coming (then the last) period.
         self._commands = np.zeros((self._substeps, 4))
         self._still_air = np.zeros((self._substeps, 3))
@@ -334,7 +336,9 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 + rotor_acceleration[1] * rotor_acceleration[1]
                 + rotor_acceleration[2] * rotor_acceleration[2]
             ),
+            previous_action=self._previous_action,
         )
+        self._previous_action = clipped.copy()  # validate_action may return the caller's
         self._goal_distance = goal_distance
         if self.render_mode is not None:
             self._trajectory.append(position)
@@ -455,6 +459,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         )
         self._actuation = None
         self._next_delay = None
+        self._previous_action = np.zeros(ACTION_DIM)
         # Until the first command arrives the vehicle flies action 0 (hover, level).
         true = self._true
         hover = config.vehicle.hover_thrust * true.thrust_scale

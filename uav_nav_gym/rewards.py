@@ -18,7 +18,13 @@ Each term is a float per step:
   covers what the earlier success bonus gains through discounting);
 - ``energy``: ``-w_energy * |a|``, with ``a = (T / m) z_B - g z_W`` the step's rotor
   acceleration beyond hovering [m/s^2] (``info["rotor_acceleration"]``): the step's share of
-  the paper's energy metric (:mod:`uav_nav_gym.metrics`). Off (0) by default.
+  the paper's energy metric (:mod:`uav_nav_gym.metrics`). Off (0) by default;
+- ``action_rate``: ``-w_rate * |a_t - a_(t-1)|^2``, the squared change of the normalised,
+  clipped action given at step ``t`` against the one given at step ``t - 1``; at an
+  episode's first step ``a_(-1) = 0`` (hover, level, no yaw rate: what the vehicle flies
+  before its first command), so the first step costs ``w_rate |a_0|^2``. It penalises the
+  pilot's command changes, a proxy for jerk that the policy controls directly (thrust and
+  tilt steps are what make the jerk integral of a bang-bang policy). Off (0) by default.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ REWARD_TERMS: tuple[str, ...] = (
     "time",
     "speed",
     "energy",
+    "action_rate",
 )
 
 
@@ -51,6 +58,7 @@ def reward_terms(
     target_speed: float,
     control_period: float,
     rotor_acceleration: float,
+    previous_action: np.ndarray,
 ) -> dict[str, float]:
     """The named terms of one step (see the module docstring); ``sum(values)`` is the reward.
 
@@ -64,8 +72,13 @@ def reward_terms(
         target_speed: the episode's commanded speed [m/s], > 0.
         control_period: the step's duration [s].
         rotor_acceleration: ``|a|`` of the step [m/s^2] (the energy term's input).
+        previous_action: (4,) the action given at the previous step (zeros at the first).
     """
     closeness = max(0.0, 1.0 - max(surface_clearance, 0.0) / weights.proximity_distance)
+    change = action - previous_action
+    # Written out (not np.dot) so reward_terms_batch's column form is bit-equal.
+    rate = change[0] * change[0] + change[1] * change[1] + change[2] * change[2]
+    rate = rate + change[3] * change[3]
     return {
         "progress": weights.progress * (previous_goal_distance - goal_distance),
         "success": weights.success if reached_goal else 0.0,
@@ -75,6 +88,7 @@ def reward_terms(
         "time": -weights.time,
         "speed": -weights.speed * abs(speed - target_speed) * control_period,
         "energy": -weights.energy * rotor_acceleration,
+        "action_rate": -weights.action_rate * float(rate),
     }
 
 
@@ -95,16 +109,20 @@ def reward_terms_batch(
     target_speed: np.ndarray,
     control_period: float,
     rotor_acceleration: np.ndarray,
+    previous_actions: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """:func:`reward_terms` for ``B`` envs at once: each term is a (B,) array.
 
-    Args: as :func:`reward_terms`, each with a leading batch axis (``actions`` (B, 4));
-    ``control_period`` is shared.
+    Args: as :func:`reward_terms`, each with a leading batch axis (``actions`` and
+    ``previous_actions`` (B, 4)); ``control_period`` is shared.
     """
     closeness = np.maximum(
         0.0, 1.0 - np.maximum(surface_clearance, 0.0) / weights.proximity_distance
     )
     effort = np.array([float(np.dot(action, action)) for action in actions])
+    change = actions - previous_actions
+    rate = change[:, 0] * change[:, 0] + change[:, 1] * change[:, 1] + change[:, 2] * change[:, 2]
+    rate = rate + change[:, 3] * change[:, 3]
     batch = goal_distance.shape[0]
     return {
         "progress": weights.progress * (previous_goal_distance - goal_distance),
@@ -115,4 +133,5 @@ def reward_terms_batch(
         "time": np.full(batch, -weights.time),
         "speed": -weights.speed * np.abs(speed - target_speed) * control_period,
         "energy": -weights.energy * rotor_acceleration,
+        "action_rate": -weights.action_rate * rate,
     }

@@ -131,6 +131,8 @@ class BatchedVecEnv(DummyVecEnv):
         self._goals = np.zeros((n, 3))
         self._tree_counts = np.zeros(n, dtype=np.int64)
         self._trees = np.zeros((n, 1, 4))
+        # The actions given at the previous step (the action-rate term), zeros at reset.
+        self._previous_actions = np.zeros((n, 4))
         # Each env's true vehicle (model mismatch) and command rows per substep.
         substeps = config.substeps
         self._mass = np.full(n, config.vehicle.mass)
@@ -200,6 +202,7 @@ class BatchedVecEnv(DummyVecEnv):
         self._drag[index] = true.drag
         self._tau[index] = true.attitude_time_constant
         self._commands[index] = base._commands
+        self._previous_actions[index] = base._previous_action
 
     # ------------------------------------------------------------------ step
     def step_wait(self) -> VecEnvStepReturn:
@@ -247,7 +250,9 @@ class BatchedVecEnv(DummyVecEnv):
                 + physics.rotor_acceleration[:, 1] * physics.rotor_acceleration[:, 1]
                 + physics.rotor_acceleration[:, 2] * physics.rotor_acceleration[:, 2]
             ),
+            previous_actions=self._previous_actions,
         )
+        self._previous_actions = clipped  # finished envs' rows are zeroed by their reset
         self._goal_distance = goal_distance
         reward = np.zeros(self.num_envs)
         for values in terms.values():  # summed in the single env's order
