@@ -19,6 +19,7 @@ from uav_nav_gym.config import (
     RewardConfig,
     SensorFaultConfig,
     WindConfig,
+    robust_training_config,
     with_forest,
 )
 from uav_nav_gym.config import preset as env_preset
@@ -51,6 +52,11 @@ EVERYTHING = dataclasses.replace(
     # Every reward term on, with commanded speeds drawn per episode.
     reward=RewardConfig(time=0.01, speed=2.0, energy=0.1),
     target_speed=(0.5, 4.0),
+)
+# The robust training distribution (each option on in half the episodes, severities drawn
+# per episode) with the action-rate term on.
+ROBUST = robust_training_config(
+    dataclasses.replace(DEFAULT, reward=RewardConfig(action_rate=0.5), target_speed=(0.5, 4.0))
 )
 
 
@@ -86,8 +92,17 @@ def _assert_same_step(expected: tuple, got: tuple, step: int) -> None:
 
 @pytest.mark.parametrize(
     "config",
-    [DEFAULT, NOISY, WINDY, FAULTY, DELAYED, MISMATCHED, EVERYTHING],
-    ids=["noiseless", "noisy-lidar", "wind", "sensor-faults", "delay", "mismatch", "all"],
+    [DEFAULT, NOISY, WINDY, FAULTY, DELAYED, MISMATCHED, EVERYTHING, ROBUST],
+    ids=[
+        "noiseless",
+        "noisy-lidar",
+        "wind",
+        "sensor-faults",
+        "delay",
+        "mismatch",
+        "all",
+        "robust-training",
+    ],
 )
 def test_batched_steps_equal_dummy_vec_env_bit_for_bit_across_episodes(config):
     reference, batched = _pair(config, count=5, seed=11)
