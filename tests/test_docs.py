@@ -254,10 +254,11 @@ def test_env_page_figures_are_the_configs_defaults():
     config (a phrase edited on the page must be edited here too)."""
     import math
 
-    from uav_nav_gym.config import preset
+    from uav_nav_gym.config import preset, robust_training_config
 
     page = (ROOT / "docs" / "env.md").read_text()
     default = preset("default")
+    robust = robust_training_config()
     vehicle, lidar, reward, forest = default.vehicle, default.lidar, default.reward, default.forest
     claims = {
         "roll/pitch `a * 35 deg`": math.isclose(math.degrees(vehicle.max_tilt), 35.0),
@@ -289,6 +290,17 @@ def test_env_page_figures_are_the_configs_defaults():
         "`time`\n(0 by default)": reward.time == 0.0,
         "`speed` (-2 per metre of speed mismatch": reward.speed == 2.0,
         "`energy` (0 by default)": reward.energy == 0.0,
+        "`action_rate` (0 by default": reward.action_rate == 0.0,
+        "| wind | 0.5 | mean speed U(0, 3) m/s": (
+            robust.wind.probability == 0.5 and robust.wind.speed_range == (0.0, 3.0)
+        ),
+        "| actuation delay | 0.5 | U(0, 100) ms": (
+            robust.action_delay_probability == 0.5 and robust.action_delay == (0.0, 0.1)
+        ),
+        "each within +-30% (fixed bound": (
+            robust.mismatch.mass == robust.mismatch.thrust == 0.3
+            and robust.mismatch.probability == 0.5
+        ),
         "(default 1.0, the paper's v_ref)": default.target_speed == 1.0,
         "| `default` | 30 x 16 m, 0.1 trees/m^2, radius 0.15-0.4 m, height 2-8 m, gap >= 0.9 m": (
             (forest.length, forest.width, forest.density, forest.min_gap) == (30, 16, 0.1, 0.9)

@@ -31,10 +31,13 @@ World frame: x along the course (start -> goal roughly +x), y left, z up, ground
 
 ## Rewards
 The sum of the named terms of :mod:`uav_nav_gym.rewards` (progress, success, collision,
-control effort, proximity, time, speed, energy), each reported in ``info`` as
+control effort, proximity, time, speed, energy, action rate), each reported in ``info`` as
 ``reward_<name>``.
 ``speed`` penalises the flown speed's error against ``target_speed``:
 ``-RewardConfig.speed * ||v| - v_c| * control_period`` (weight 2 per metre of mismatch).
+``action_rate`` penalises the change of the normalised action between steps:
+``-RewardConfig.action_rate * |a_t - a_(t-1)|^2``, the first step against action 0
+(hover); weight 0 by default.
 
 ## Starting State
 Level, at rest, at the forest's start, facing the goal (body x points at the goal's
@@ -60,17 +63,25 @@ the collision check samples it; at reset the start's clearance), ``goal_distance
 
 ## Robustness options
 All off by default (then nothing extra is drawn from ``np_random``); each is drawn at
-reset after the forest and the target speed, in the order wind, mismatch, faults:
+reset after the forest and the target speed, in the order wind, mismatch, faults, delay
+(:mod:`uav_nav_gym.randomization`): first, when its ``probability`` is below 1, whether
+the episode has it at all, then each severity given as a (low, high) range, uniformly,
+then its own random parts. A fixed severity draws nothing.
+:func:`~uav_nav_gym.config.robust_training_config` gives the robust training
+distribution (each option in half the episodes, severities from none up to at least the
+``robust`` suite's wind 2 m/s, moderate faults, 50 ms latency and +-20% mismatch).
 
-- ``EnvConfig.wind`` (:class:`~uav_nav_gym.config.WindConfig`): a mean wind plus
-  Ornstein-Uhlenbeck gusts (:mod:`uav_nav_gym.wind`); the drag acts on the air-relative
-  velocity ``v - w``. Not observed; ``info["wind"]`` (3,) [m/s] is the wind over the
-  step's last substep (at reset: the first one).
+- ``EnvConfig.wind`` (:class:`~uav_nav_gym.config.WindConfig`): a mean wind (fixed, or
+  its speed drawn from a range) plus Ornstein-Uhlenbeck gusts (:mod:`uav_nav_gym.wind`),
+  fixed or scaled with the drawn speed (``gust_fraction``); the drag acts on the
+  air-relative velocity ``v - w``. Not observed; ``info["wind"]`` (3,) [m/s] is the wind
+  over the step's last substep (at reset: the first one).
 - ``EnvConfig.sensor_faults`` (:class:`~uav_nav_gym.config.SensorFaultConfig`): a lower
-  sensing range and a dead azimuth sector per episode, spurious short returns per scan;
-  a lost beam reads like free space.
+  sensing range, a dead azimuth sector and extra range noise and dropout per episode,
+  spurious short returns per scan; a lost beam reads like free space.
 - ``EnvConfig.action_delay`` [s]: actions take effect that long after they are given,
-  rounded up to a physics substep (:mod:`uav_nav_gym.latency`);
+  rounded up to a physics substep (:mod:`uav_nav_gym.latency`); fixed, or drawn per
+  episode (:attr:`UAVForestEnv.action_delay_substeps`);
   :meth:`UAVForestEnv.delay_next_action` sets the delay of the next action alone.
 - ``EnvConfig.mismatch`` (:class:`~uav_nav_gym.config.MismatchConfig`): the true mass,
   drag, thrust and attitude time constant differ from nominal per episode
@@ -104,6 +115,14 @@ forest; any other key raises ``ValueError``.
   by default (``RewardConfig.speed``; 0 restores the previous reward exactly), reported as
   ``info["reward_speed"]``; reward term ``energy`` added, off (weight 0) by default.
   Observations and dynamics are unchanged.
+- v0 (issue 27): every robustness option's severity may be a (low, high) range drawn per
+  episode (wind ``gust_fraction``; faults ``dead_sector``, ``clutter_probability``, new
+  ``range_noise_std`` and ``dropout``; mismatch bounds; ``action_delay``), each option
+  with a per-episode ``probability``, and
+  :func:`~uav_nav_gym.config.robust_training_config`; reward term ``action_rate`` added,
+  off (weight 0) by default, reported as ``info["reward_action_rate"]``. Defaults
+  unchanged: with fixed severities and probability 1 nothing new is drawn, and every
+  episode's observations, rewards and dynamics are bit-identical to before.
 """
 
 from __future__ import annotations
