@@ -41,6 +41,15 @@ def _is_integer(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
+def _is_triple_within(value: object, high: float) -> bool:
+    """Whether ``value`` is a tuple of three finite numbers in [0, ``high``]."""
+    return (
+        isinstance(value, tuple)
+        and len(value) == 3
+        and all(_is_number(v) and 0 <= v <= high for v in value)
+    )
+
+
 def _require_range(pair: object, field_name: str, low: float = 0.0) -> None:
     _require(
         isinstance(pair, (tuple, list))
@@ -459,9 +468,7 @@ class WindConfig:
                 "(0, 0, 0) when wind.speed_range is set (give one of the two)",
             )
         _require(
-            isinstance(self.gust_std, tuple)
-            and len(self.gust_std) == 3
-            and all(_is_number(v) and 0 <= v <= MAX_GUST_STD for v in self.gust_std),
+            _is_triple_within(self.gust_std, MAX_GUST_STD),
             "gust_std",
             self.gust_std,
             f"a tuple of three standard deviations in [0, {MAX_GUST_STD}] m/s",
@@ -473,9 +480,7 @@ class WindConfig:
             "a finite correlation time > 0 s",
         )
         _require(
-            isinstance(self.gust_fraction, tuple)
-            and len(self.gust_fraction) == 3
-            and all(_is_number(v) and 0 <= v <= MAX_GUST_FRACTION for v in self.gust_fraction),
+            _is_triple_within(self.gust_fraction, MAX_GUST_FRACTION),
             "gust_fraction",
             self.gust_fraction,
             f"a tuple of three fractions of the mean wind speed in [0, {MAX_GUST_FRACTION:g}] "

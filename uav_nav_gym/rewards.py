@@ -75,10 +75,12 @@ def reward_terms(
         previous_action: (4,) the action given at the previous step (zeros at the first).
     """
     closeness = max(0.0, 1.0 - max(surface_clearance, 0.0) / weights.proximity_distance)
-    change = action - previous_action
-    # Written out (not np.dot) so reward_terms_batch's column form is bit-equal.
-    rate = change[0] * change[0] + change[1] * change[1] + change[2] * change[2]
-    rate = rate + change[3] * change[3]
+    rate = 0.0
+    if weights.action_rate != 0:  # at weight 0 the term is 0 whatever the actions
+        change = (action - previous_action).tolist()
+        # Written out (not np.dot) so reward_terms_batch's column form is bit-equal.
+        rate = change[0] * change[0] + change[1] * change[1] + change[2] * change[2]
+        rate = rate + change[3] * change[3]
     return {
         "progress": weights.progress * (previous_goal_distance - goal_distance),
         "success": weights.success if reached_goal else 0.0,
@@ -88,7 +90,7 @@ def reward_terms(
         "time": -weights.time,
         "speed": -weights.speed * abs(speed - target_speed) * control_period,
         "energy": -weights.energy * rotor_acceleration,
-        "action_rate": -weights.action_rate * float(rate),
+        "action_rate": -weights.action_rate * rate,
     }
 
 
