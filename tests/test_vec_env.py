@@ -19,6 +19,7 @@ from uav_nav_gym.config import (
     RewardConfig,
     SensorFaultConfig,
     WindConfig,
+    robust_training_config,
     with_forest,
 )
 from uav_nav_gym.config import preset as env_preset
@@ -51,6 +52,11 @@ EVERYTHING = dataclasses.replace(
     # Every reward term on, with commanded speeds drawn per episode.
     reward=RewardConfig(time=0.01, speed=2.0, energy=0.1),
     target_speed=(0.5, 4.0),
+)
+# The robust training distribution (each option on in half the episodes, severities drawn
+# per episode) with the action-rate term on.
+ROBUST = robust_training_config(
+    dataclasses.replace(DEFAULT, reward=RewardConfig(action_rate=0.5), target_speed=(0.5, 4.0))
 )
 
 
@@ -86,8 +92,17 @@ def _assert_same_step(expected: tuple, got: tuple, step: int) -> None:
 
 @pytest.mark.parametrize(
     "config",
-    [DEFAULT, NOISY, WINDY, FAULTY, DELAYED, MISMATCHED, EVERYTHING],
-    ids=["noiseless", "noisy-lidar", "wind", "sensor-faults", "delay", "mismatch", "all"],
+    [DEFAULT, NOISY, WINDY, FAULTY, DELAYED, MISMATCHED, EVERYTHING, ROBUST],
+    ids=[
+        "noiseless",
+        "noisy-lidar",
+        "wind",
+        "sensor-faults",
+        "delay",
+        "mismatch",
+        "all",
+        "robust-training",
+    ],
 )
 def test_batched_steps_equal_dummy_vec_env_bit_for_bit_across_episodes(config):
     reference, batched = _pair(config, count=5, seed=11)
@@ -180,17 +195,20 @@ def test_rendering_is_refused_with_an_explanation():
 
 
 def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
-    weights = RewardConfig(proximity=0.3, control_effort=0.05, speed=0.4, energy=0.3)
+    weights = RewardConfig(
+        proximity=0.3, control_effort=0.05, speed=0.4, energy=0.3, action_rate=0.2
+    )
     rng = np.random.default_rng(5)
     n = 200
     previous, now = rng.uniform(0, 30, n), rng.uniform(0, 30, n)
     reached, failed = rng.random(n) < 0.2, rng.random(n) < 0.2
     actions, clearance = rng.uniform(-1, 1, (n, 4)), rng.uniform(-0.5, 2.0, n)
     speed, target = rng.uniform(0, 6, n), rng.uniform(0.1, 5, n)
-    rotor = rng.uniform(0, 8, n)
+    rotor, before = rng.uniform(0, 8, n), rng.uniform(-1, 1, (n, 4))
     batch = rewards.reward_terms_batch(
-        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1, rotor
-    )
+        weights, previous, now, reached, failed, actions, clearance, speed, target, 0.1, rotor,
+        before,
+    )  # fmt: skip
     for b in range(n):
         single = rewards.reward_terms(
             weights,
@@ -204,6 +222,7 @@ def test_batched_reward_terms_equal_the_single_env_terms_row_by_row():
             target[b],
             0.1,
             rotor[b],
+            before[b],
         )
         assert {name: batch[name][b] for name in single} == single
 

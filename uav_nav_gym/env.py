@@ -31,10 +31,13 @@ World frame: x along the course (start -> goal roughly +x), y left, z up, ground
 
 ## Rewards
 The sum of the named terms of :mod:`uav_nav_gym.rewards` (progress, success, collision,
-control effort, proximity, time, speed, energy), each reported in ``info`` as
+control effort, proximity, time, speed, energy, action rate), each reported in ``info`` as
 ``reward_<name>``.
 ``speed`` penalises the flown speed's error against ``target_speed``:
 ``-RewardConfig.speed * ||v| - v_c| * control_period`` (weight 2 per metre of mismatch).
+``action_rate`` penalises the change of the normalised action between steps:
+``-RewardConfig.action_rate * |a_t - a_(t-1)|^2``, the first step against action 0
+(hover); weight 0 by default.
 
 ## Starting State
 Level, at rest, at the forest's start, facing the goal (body x points at the goal's
@@ -60,17 +63,25 @@ the collision check samples it; at reset the start's clearance), ``goal_distance
 
 ## Robustness options
 All off by default (then nothing extra is drawn from ``np_random``); each is drawn at
-reset after the forest and the target speed, in the order wind, mismatch, faults:
+reset after the forest and the target speed, in the order wind, mismatch, faults, delay
+(:mod:`uav_nav_gym.randomization`): first, when its ``probability`` is below 1, whether
+the episode has it at all, then each severity given as a (low, high) range, uniformly,
+then its own random parts. A fixed severity draws nothing.
+:func:`~uav_nav_gym.config.robust_training_config` gives the robust training
+distribution (each option in half the episodes, severities from none up to at least the
+``robust`` suite's wind 2 m/s, moderate faults, 50 ms latency and +-20% mismatch).
 
-- ``EnvConfig.wind`` (:class:`~uav_nav_gym.config.WindConfig`): a mean wind plus
-  Ornstein-Uhlenbeck gusts (:mod:`uav_nav_gym.wind`); the drag acts on the air-relative
-  velocity ``v - w``. Not observed; ``info["wind"]`` (3,) [m/s] is the wind over the
-  step's last substep (at reset: the first one).
+- ``EnvConfig.wind`` (:class:`~uav_nav_gym.config.WindConfig`): a mean wind (fixed, or
+  its speed drawn from a range) plus Ornstein-Uhlenbeck gusts (:mod:`uav_nav_gym.wind`),
+  fixed or scaled with the drawn speed (``gust_fraction``); the drag acts on the
+  air-relative velocity ``v - w``. Not observed; ``info["wind"]`` (3,) [m/s] is the wind
+  over the step's last substep (at reset: the first one).
 - ``EnvConfig.sensor_faults`` (:class:`~uav_nav_gym.config.SensorFaultConfig`): a lower
-  sensing range and a dead azimuth sector per episode, spurious short returns per scan;
-  a lost beam reads like free space.
+  sensing range, a dead azimuth sector and extra range noise and dropout per episode,
+  spurious short returns per scan; a lost beam reads like free space.
 - ``EnvConfig.action_delay`` [s]: actions take effect that long after they are given,
-  rounded up to a physics substep (:mod:`uav_nav_gym.latency`);
+  rounded up to a physics substep (:mod:`uav_nav_gym.latency`); fixed, or drawn per
+  episode (:attr:`UAVForestEnv.action_delay_substeps`);
   :meth:`UAVForestEnv.delay_next_action` sets the delay of the next action alone.
 - ``EnvConfig.mismatch`` (:class:`~uav_nav_gym.config.MismatchConfig`): the true mass,
   drag, thrust and attitude time constant differ from nominal per episode
@@ -104,6 +115,14 @@ forest; any other key raises ``ValueError``.
   by default (``RewardConfig.speed``; 0 restores the previous reward exactly), reported as
   ``info["reward_speed"]``; reward term ``energy`` added, off (weight 0) by default.
   Observations and dynamics are unchanged.
+- v0 (issue 27): every robustness option's severity may be a (low, high) range drawn per
+  episode (wind ``gust_fraction``; faults ``dead_sector``, ``clutter_probability``, new
+  ``range_noise_std`` and ``dropout``; mismatch bounds; ``action_delay``), each option
+  with a per-episode ``probability``, and
+  :func:`~uav_nav_gym.config.robust_training_config`; reward term ``action_rate`` added,
+  off (weight 0) by default, reported as ``info["reward_action_rate"]``. Defaults
+  unchanged: with fixed severities and probability 1 nothing new is drawn, and every
+  episode's observations, rewards and dynamics are bit-identical to before.
 """
 
 from __future__ import annotations
@@ -117,10 +136,11 @@ import numpy as np
 from gymnasium import spaces
 
 from uav_nav_gym import dynamics, rewards, sensors, simulation, world
-from uav_nav_gym.actions import action_to_command, validate_action
-from uav_nav_gym.config import MAX_TARGET_SPEED, EnvConfig, delay_substeps
+from uav_nav_gym.actions import ACTION_DIM, action_to_command, validate_action
+from uav_nav_gym.config import MAX_TARGET_SPEED, EnvConfig, LidarConfig, delay_substeps
 from uav_nav_gym.config import preset as preset_config
 from uav_nav_gym.latency import ActuationQueue
+from uav_nav_gym.randomization import draw_severity, episode_has
 from uav_nav_gym.spec import VehicleSpec
 from uav_nav_gym.wind import WindField
 
@@ -183,8 +203,11 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._wind: WindField | None = None
         self._faults: sensors.LidarFaults | None = None
         self._actuation: ActuationQueue | None = None
-        self._delay = self.config.action_delay_substeps
+        self._noise: LidarConfig | None = None  # the scans' noise model (lidar + faults)
+        self._delay = 0  # this episode's actuation delay [substeps]
         self._next_delay: int | None = None
+        # The last action given (the action-rate reward term's reference): hover at reset.
+        self._previous_action = np.zeros(ACTION_DIM)
         # Row j: the command acting over substep j of the coming (then the last) period.
         self._commands = np.zeros((self._substeps, 4))
         self._still_air = np.zeros((self._substeps, 3))
@@ -332,7 +355,9 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 + rotor_acceleration[1] * rotor_acceleration[1]
                 + rotor_acceleration[2] * rotor_acceleration[2]
             ),
+            previous_action=self._previous_action,
         )
+        self._previous_action = clipped.copy()  # validate_action may return the caller's
         self._goal_distance = goal_distance
         if self.render_mode is not None:
             self._trajectory.append(position)
@@ -390,6 +415,12 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return self._next_delay
 
     @property
+    def action_delay_substeps(self) -> int:
+        """This episode's actuation delay in physics substeps (``config.action_delay``,
+        drawn at reset when it is a range; 0 in an episode without the delay)."""
+        return self._delay
+
+    @property
     def true_vehicle(self) -> dynamics.PhysicalParameters:
         """The vehicle this episode really flies (mass, drag, thrust scale, attitude time
         constant); differs from ``vehicle_spec`` under ``config.mismatch``. Measurement
@@ -412,29 +443,42 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def _draw_target_speed(self) -> float:
         # Drawn after the forest so a speed range leaves each seed's forest unchanged, and
         # not at all for a fixed speed so its random stream is the one of earlier versions.
-        low, high = self.config.target_speed_range
-        if low == high:
-            return low
-        return float(self.np_random.uniform(low, high))
+        return draw_severity(self.config.target_speed, self.np_random)
 
     def _draw_conditions(self) -> None:
         # Drawn after the forest and the target speed, in this order, each only when its
-        # option is on, so with every option off the random stream is unchanged.
+        # option is on (uav_nav_gym.randomization: whether the episode has it, then its
+        # severities and random parts), so with every option off the stream is unchanged.
         config = self.config
         rng = self.np_random
+        wind, mismatch, faults = config.wind, config.mismatch, config.sensor_faults
         self._wind = (
-            WindField(config.wind, config.substep_duration, self._substeps, rng)
-            if config.wind.enabled
+            WindField(wind, config.substep_duration, self._substeps, rng)
+            if episode_has(wind.enabled, wind.probability, rng)
             else None
         )
-        self._true = dynamics.perturbed_parameters(config.vehicle, config.mismatch, rng)
+        self._true = (
+            dynamics.perturbed_parameters(config.vehicle, mismatch, rng)
+            if episode_has(mismatch.enabled, mismatch.probability, rng)
+            else dynamics.nominal_parameters(config.vehicle)
+        )
         self._faults = (
-            sensors.draw_faults(config.sensor_faults, config.lidar, self._body_directions, rng)
-            if config.sensor_faults.enabled
+            sensors.draw_faults(faults, config.lidar, self._body_directions, rng)
+            if episode_has(faults.enabled, faults.probability, rng)
             else None
+        )
+        self._noise = sensors.episode_noise(config.lidar, self._faults)
+        delayed = episode_has(
+            config.action_delay_range[1] > 0, config.action_delay_probability, rng
+        )
+        self._delay = (
+            delay_substeps(draw_severity(config.action_delay, rng), config.substep_duration)
+            if delayed
+            else 0
         )
         self._actuation = None
         self._next_delay = None
+        self._previous_action = np.zeros(ACTION_DIM)
         # Until the first command arrives the vehicle flies action 0 (hover, level).
         true = self._true
         hover = config.vehicle.hover_thrust * true.thrust_scale
@@ -480,9 +524,9 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 faults.kernel_parameters,
                 faults.clutter_draws(lidar.num_rays, self.np_random),
             )
-        if lidar.range_noise_std > 0 or lidar.dropout > 0:
+        if self._noise is not None:
             points, hits = sensors.apply_noise(
-                ranges, hits, lidar, self._body_directions, self.np_random
+                ranges, hits, self._noise, self._body_directions, self.np_random
             )
         # The position is clipped only on the step that leaves the volume (which
         # terminates), so the observation always lies inside observation_space.
