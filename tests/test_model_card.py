@@ -38,12 +38,5 @@ def test_the_card_names_every_reward_term_with_the_weight_the_run_used(tmp_path,
 
 def test_the_shipped_card_matches_its_own_hyperparameters():
     card = json.loads(evaluate_ppo.DEFAULT_MODEL.with_suffix(".json").read_text())
-    regenerated = evaluate_ppo.training_env_card(card["hyperparameters"])
-    # A reward term added to the env after the card was written (issue 27's action_rate)
-    # is absent from it; it did not exist in that run, which is the same as weight 0, so
-    # it must regenerate at 0. Every term the card names must match exactly.
-    later = set(regenerated["reward"]) - set(card["training_env"]["reward"])
-    assert later <= {"action_rate"}, f"the card lacks {later}: regenerate it"
-    assert all(regenerated["reward"].pop(name) == 0.0 for name in later)
-    assert card["training_env"] == regenerated
+    assert card["training_env"] == evaluate_ppo.training_env_card(card["hyperparameters"])
     assert card["training_env"]["reward"]["energy"] == card["hyperparameters"]["reward_energy"]

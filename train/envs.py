@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from train.hyperparameters import PpoHyperparameters
-from uav_nav_gym.config import EnvConfig, RewardConfig, with_forest
+from uav_nav_gym.config import EnvConfig, RewardConfig, robust_training_config, with_forest
 from uav_nav_gym.config import preset as env_preset
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.vec_env import BatchedVecEnv
@@ -70,8 +70,9 @@ class ShallowInfoDummyVecEnv(DummyVecEnv):
 
 def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> EnvConfig:
     """The env config trained on: ``base`` (default preset) with the training reward weights,
-    commanded speeds drawn from ``[target_speed_low, target_speed_high]`` and the
-    curriculum's starting density."""
+    commanded speeds drawn from ``[target_speed_low, target_speed_high]``, the curriculum's
+    starting density and, with ``robust_training``, the robust training distribution
+    (:func:`uav_nav_gym.config.robust_training_config`)."""
     base = base if base is not None else env_preset("default")
     reward = dataclasses.replace(
         base.reward if base.reward is not None else RewardConfig(),
@@ -79,15 +80,17 @@ def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> En
         success=hp.reward_success,
         speed=hp.reward_speed,
         energy=hp.reward_energy,
+        action_rate=hp.reward_action_rate,
     )
     speed = (
         hp.target_speed_low
         if hp.target_speed_low == hp.target_speed_high
         else (hp.target_speed_low, hp.target_speed_high)
     )
-    return with_forest(
-        dataclasses.replace(base, reward=reward, target_speed=speed), density=hp.density_start
-    )
+    config = dataclasses.replace(base, reward=reward, target_speed=speed)
+    if hp.robust_training:
+        config = robust_training_config(config)
+    return with_forest(config, density=hp.density_start)
 
 
 def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:

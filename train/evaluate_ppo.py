@@ -33,7 +33,7 @@ from planners.ppo.policy import DEFAULT_MODEL, load_model
 from train.envs import training_config
 from train.hyperparameters import PpoHyperparameters
 from train.validation import validate
-from uav_nav_gym.config import PRESET_NAMES
+from uav_nav_gym.config import PRESET_NAMES, EnvConfig
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.seeding import DEVELOPMENT_TEST
 
@@ -121,8 +121,11 @@ def training_chain(run_dir: Path) -> list[dict[str, Any]]:
 def training_env_card(hyperparameters: dict[str, Any]) -> dict[str, Any]:
     """What the run trained on, generated from its own hyperparameters (the run's
     ``summary.json``) through the same :func:`train.envs.training_config` training uses:
-    every reward term with the weight it had, the commanded speeds and the density
-    curriculum. Nothing here is written by hand, so it cannot drift from the run."""
+    every reward term with the weight it had, the commanded speeds, the density
+    curriculum and the robustness options drawn (None: the nominal world; otherwise the
+    wind, lidar faults, actuation delay and model mismatch of
+    :func:`uav_nav_gym.config.robust_training_config`). Nothing here is written by hand, so
+    it cannot drift from the run."""
     known = {f.name for f in dataclasses.fields(PpoHyperparameters)}
     hp = PpoHyperparameters(**{k: v for k, v in hyperparameters.items() if k in known})
     config = training_config(hp)
@@ -136,7 +139,21 @@ def training_env_card(hyperparameters: dict[str, Any]) -> dict[str, Any]:
             "end": hp.density_end,
             "fraction_of_training": hp.curriculum_fraction,
         },
+        "robustness": _robustness_card(config) if hp.robust_training else None,
     }
+
+
+def _robustness_card(config: EnvConfig) -> dict[str, Any]:
+    """The robustness options of ``config`` as JSON values (tuples as lists, as a card
+    read back from its file has them)."""
+    options = {
+        "wind": dataclasses.asdict(config.wind),
+        "sensor_faults": dataclasses.asdict(config.sensor_faults),
+        "action_delay_s": config.action_delay,
+        "action_delay_probability": config.action_delay_probability,
+        "mismatch": dataclasses.asdict(config.mismatch),
+    }
+    return json.loads(json.dumps(options))
 
 
 def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:

@@ -71,6 +71,12 @@ class PpoHyperparameters:
         reward_energy: energy weight of the training RewardConfig (default 0, the env's
             default; the shipped model's second stage uses 0.05 with ``reward_speed`` 3,
             ``scripts/train_ppo.sh``).
+        reward_action_rate: action-rate weight of the training RewardConfig (default 0,
+            the env's default; ``-w |a_t - a_(t-1)|^2``, :mod:`uav_nav_gym.rewards`).
+        robust_training: train under the robust training distribution
+            (:func:`uav_nav_gym.config.robust_training_config`: wind, lidar faults,
+            actuation delay and model mismatch, each drawn in half the episodes) instead of
+            the nominal world (default False, the v3 recipe).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.
@@ -110,6 +116,8 @@ class PpoHyperparameters:
     reward_success: float = 10.0
     reward_speed: float = 2.0
     reward_energy: float = 0.0
+    reward_action_rate: float = 0.0
+    robust_training: bool = False
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
     eval_freq: int = 250_000
@@ -155,10 +163,14 @@ class PpoHyperparameters:
                 f"target_speed_low={self.target_speed_low!r}, target_speed_high="
                 f"{self.target_speed_high!r} are invalid: expected 0 < low <= high <= 5 m/s."
             )
-        for name in ("reward_speed", "reward_energy"):
+        for name in ("reward_speed", "reward_energy", "reward_action_rate"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}={value!r} is invalid: expected a weight >= 0.")
+        if not isinstance(self.robust_training, bool):
+            raise ValueError(
+                f"robust_training={self.robust_training!r} is invalid: expected True or False."
+            )
         if not self.net_arch or any(width < 1 for width in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} is invalid: expected widths >= 1.")
 

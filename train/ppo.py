@@ -179,6 +179,16 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--reward-speed", type=float, help="speed weight of the training reward (default 2)"
     )
+    parser.add_argument(
+        "--reward-action-rate",
+        type=float,
+        help="action-rate weight of the training reward (default 0)",
+    )
+    parser.add_argument(
+        "--robust-training",
+        action="store_true",
+        help="train under the robust training distribution (wind, faults, delay, mismatch)",
+    )
     parser.add_argument("--learning-rate", type=float, help="initial Adam step size")
     parser.add_argument("--init", type=Path, help="cloned model .zip to warm-start from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
@@ -205,6 +215,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "update_threads": args.update_threads,
         "reward_energy": args.reward_energy,
         "reward_speed": args.reward_speed,
+        "reward_action_rate": args.reward_action_rate,
+        "robust_training": True if args.robust_training else None,
         "learning_rate": args.learning_rate,
     }
     try:
