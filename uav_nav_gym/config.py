@@ -196,6 +196,229 @@ class ForestConfig:
         )
 
 
+def _require_within(pair: object, field_name: str, low: float, high: float, unit: str) -> None:
+    """A (min, max) pair of finite numbers with ``low <= min <= max <= high``."""
+    _require(
+        isinstance(pair, (tuple, list))
+        and len(pair) == 2
+        and all(_is_number(v) for v in pair)
+        and low <= pair[0] <= pair[1] <= high,
+        field_name,
+        pair,
+        f"a (min, max) pair with {low:g} <= min <= max <= {high:g} {unit}",
+    )
+
+
+@dataclass(frozen=True)
+class Forest3DConfig:
+    """How a 3D forest (:func:`uav_nav_gym.world3d.generate_forest3d`) is drawn from a seed.
+
+    World frame (x along the course, y left, z up), metres, radians. The forest covers
+    ``0 <= x <= length``, ``|y| <= width / 2``; start and goal lie ``start_offset`` before
+    and after it at ``altitude`` above the local terrain; the flight volume reaches
+    ``end_margin`` beyond them along x, spans the forest's width and rises from ``z = 0``
+    (the terrain's lowest point) to ``ceiling``. Ranges are (min, max) drawn uniformly.
+
+    Attributes:
+        length, width: the forest's x and y extent [m].
+        ceiling: top of the flight volume, world z [m].
+        start_offset: start and goal distance outside the forest along x [m].
+        end_margin: the flight volume extends this far beyond start and goal along x [m].
+        altitude: start and goal height above the terrain under them [m].
+        lateral_spread: start and goal y drawn in +-lateral_spread [m].
+        clear_radius: every shape keeps this far from start and goal [m] (shapes closer
+            are dropped).
+        density: trunks per square metre of forest [1/m^2]; the clutter scales with it.
+        min_gap: least distance between two trunk surfaces at their bases [m].
+        trunk_radius_range: trunk (capsule) radius [m].
+        trunk_height_range: trunk axis length from its base on the terrain [m]; trunks
+            shorter than the ceiling can be overflown.
+        max_lean: the trunk axis leans U(0, max_lean) from vertical, towards a uniform
+            azimuth [rad] (< pi/4).
+        clutter: the share of 3D obstacles, in [0, 1]: every slot below (branches, limbs,
+            canopy spheres per trunk; bushes, logs per trunk) is filled with this
+            chance; 0 is a forest of leaning trunks on terrain only.
+        branches_per_tree: branch slots per trunk.
+        branch_radius_range, branch_length_range: branch capsule radius and length [m].
+        branch_height_range: where a branch leaves the trunk axis, as the distance along
+            the axis from the base [m] (clipped to the trunk's length).
+        branch_pitch_range: branch elevation above the horizontal [rad].
+        limbs_per_tree: hanging-limb slots per trunk: a capsule of branch radius from the
+            trunk axis down and out to a tip in the flight band.
+        limb_tip_range: a limb tip's height above its trunk's base [m].
+        limb_drop_range: how far the limb falls from its attachment to its tip [m].
+        limb_reach_range: the limb's horizontal reach from the trunk axis [m].
+        canopy_per_tree: canopy-sphere slots per trunk (a sphere is kept only where its
+            underside lies below the trunk's top, so short trunks carry none).
+        canopy_radius_range: canopy sphere radius [m].
+        canopy_underside_range: the sphere's lowest point above the trunk's base [m].
+        canopy_spread: canopy centres lie within this horizontal distance of the trunk's
+            top [m].
+        bushes_per_tree: bush slots per trunk (their number is rounded).
+        bush_radius_range: bush sphere radius [m]; a bush's centre lies U(0, radius)
+            above the terrain under it.
+        logs_per_tree: fallen-log slots per trunk (rounded).
+        log_radius_range, log_length_range: log capsule radius and axis length [m].
+        log_raise_range: one end's axis rests ``radius`` above the terrain, the other
+            ``radius + raise`` [m].
+        terrain_cell: heightfield cell size [m].
+        terrain_amplitude_range: the terrain's peak-to-peak height, drawn per forest [m];
+            its lowest vertex is at z = 0.
+        terrain_roughness: fBm gain from one octave to the next, in [0.1, 0.9] (higher:
+            rougher).
+        terrain_wavelength: the coarsest octave's wavelength [m] (four octaves).
+        vehicle_radius: the vehicle's bounding radius [m].
+        route_margin: clearance beyond ``vehicle_radius`` the guaranteed route keeps [m].
+        route_resolution: voxel size of the route check [m], in [0.05, 0.3].
+        max_attempts: forests drawn before giving up on one with a route.
+    """
+
+    length: float = 30.0
+    width: float = 12.0
+    ceiling: float = 5.0
+    start_offset: float = 1.0
+    end_margin: float = 3.0
+    altitude: float = 1.5
+    lateral_spread: float = 3.0
+    clear_radius: float = 1.5
+    density: float = 0.11
+    min_gap: float = 0.6
+    trunk_radius_range: tuple[float, float] = (0.10, 0.40)
+    trunk_height_range: tuple[float, float] = (2.0, 8.0)
+    max_lean: float = math.radians(15.0)
+    clutter: float = 0.9
+    branches_per_tree: int = 6
+    branch_radius_range: tuple[float, float] = (0.03, 0.08)
+    branch_length_range: tuple[float, float] = (0.8, 2.5)
+    branch_height_range: tuple[float, float] = (1.0, 4.5)
+    branch_pitch_range: tuple[float, float] = (math.radians(-10.0), math.radians(40.0))
+    limbs_per_tree: int = 6
+    limb_tip_range: tuple[float, float] = (1.0, 2.2)
+    limb_drop_range: tuple[float, float] = (0.5, 1.5)
+    limb_reach_range: tuple[float, float] = (0.8, 2.0)
+    canopy_per_tree: int = 3
+    canopy_radius_range: tuple[float, float] = (0.8, 2.0)
+    canopy_underside_range: tuple[float, float] = (3.0, 4.5)
+    canopy_spread: float = 1.0
+    bushes_per_tree: float = 3.0
+    bush_radius_range: tuple[float, float] = (0.3, 0.8)
+    logs_per_tree: float = 1.0
+    log_radius_range: tuple[float, float] = (0.12, 0.35)
+    log_length_range: tuple[float, float] = (2.0, 6.0)
+    log_raise_range: tuple[float, float] = (0.0, 1.2)
+    terrain_cell: float = 0.25
+    terrain_amplitude_range: tuple[float, float] = (0.0, 1.0)
+    terrain_roughness: float = 0.5
+    terrain_wavelength: float = 8.0
+    vehicle_radius: float = 0.25
+    route_margin: float = 0.05
+    route_resolution: float = 0.15
+    max_attempts: int = 20
+
+    def __post_init__(self) -> None:
+        positive = ("length", "width", "ceiling", "altitude", "terrain_cell", "vehicle_radius")
+        for name in (*positive, "terrain_wavelength"):
+            value = getattr(self, name)
+            _require(_is_number(value) and value > 0, name, value, "a finite number > 0 m")
+        non_negative = ("start_offset", "end_margin", "clear_radius", "min_gap")
+        for name in (*non_negative, "canopy_spread", "route_margin"):
+            value = getattr(self, name)
+            _require(_is_number(value) and value >= 0, name, value, "a finite number >= 0 m")
+        _require(
+            _is_number(self.density) and 0 <= self.density <= 0.5,
+            "density",
+            self.density,
+            "trunks per m^2 in [0, 0.5] (0.04 to 0.12 is a forest one can fly)",
+        )
+        _require(
+            _is_number(self.clutter) and 0 <= self.clutter <= 1,
+            "clutter",
+            self.clutter,
+            "a share in [0, 1] (0: trunks only; each 3D-obstacle slot is filled with it)",
+        )
+        _require(
+            _is_number(self.max_lean) and 0 <= self.max_lean < math.pi / 4,
+            "max_lean",
+            self.max_lean,
+            "an angle in [0, pi/4) rad (math.radians(15) leans trunks up to 15 degrees)",
+        )
+        _require(
+            _is_number(self.lateral_spread) and 0 <= self.lateral_spread < self.width / 2,
+            "lateral_spread",
+            self.lateral_spread,
+            f"a finite value in [0, width/2 = {self.width / 2:g}) m",
+        )
+        for name in ("branches_per_tree", "limbs_per_tree", "canopy_per_tree", "max_attempts"):
+            value = getattr(self, name)
+            low = 1 if name == "max_attempts" else 0
+            _require(_is_integer(value) and value >= low, name, value, f"an integer >= {low}")
+        for name in ("bushes_per_tree", "logs_per_tree"):
+            value = getattr(self, name)
+            _require(_is_number(value) and value >= 0, name, value, "a finite number >= 0")
+        for name in (
+            "trunk_radius_range",
+            "trunk_height_range",
+            "branch_radius_range",
+            "branch_length_range",
+            "limb_drop_range",
+            "limb_reach_range",
+            "canopy_radius_range",
+            "bush_radius_range",
+            "log_radius_range",
+            "log_length_range",
+        ):
+            _require_range(getattr(self, name), name)
+        for name in ("branch_height_range", "limb_tip_range", "canopy_underside_range"):
+            _require_within(getattr(self, name), name, 0.0, self.ceiling, "m (up to the ceiling)")
+        _require_within(self.log_raise_range, "log_raise_range", 0.0, self.ceiling, "m")
+        _require_within(self.terrain_amplitude_range, "terrain_amplitude_range", 0.0, 2.0, "m")
+        half = math.pi / 2
+        _require_within(self.branch_pitch_range, "branch_pitch_range", -half, half, "rad")
+        longest = self.log_length_range[1]
+        _require(
+            longest <= min(self.length, self.width) / 2,
+            "log_length_range",
+            self.log_length_range,
+            f"a longest log <= min(length, width) / 2 = {min(self.length, self.width) / 2:g} m "
+            "(a log lies inside the forest)",
+        )
+        _require(
+            _is_number(self.terrain_roughness) and 0.1 <= self.terrain_roughness <= 0.9,
+            "terrain_roughness",
+            self.terrain_roughness,
+            "an fBm gain in [0.1, 0.9] (0.5 is classic fBm)",
+        )
+        _require(
+            _is_number(self.route_resolution) and 0.05 <= self.route_resolution <= 0.3,
+            "route_resolution",
+            self.route_resolution,
+            "a voxel size in [0.05, 0.3] m (finer is slower: 8x the voxels per halving)",
+        )
+        lowest = self.terrain_amplitude_range[1] + self.altitude + self.vehicle_radius
+        _require(
+            self.ceiling > lowest + self.route_margin,
+            "ceiling",
+            self.ceiling,
+            f"a height above the highest start: terrain_amplitude_range max + altitude + "
+            f"vehicle_radius + route_margin = {lowest + self.route_margin:g} m",
+        )
+        needed = self.vehicle_radius + self.route_margin + self.route_resolution * 1.5
+        _require(
+            self.clear_radius >= needed,
+            "clear_radius",
+            self.clear_radius,
+            f">= vehicle_radius + route_margin + 1.5 route_resolution = {needed:g} m (start "
+            "and goal must be free at the inflated radius on the voxel grid)",
+        )
+        _require(
+            self.altitude >= needed,
+            "altitude",
+            self.altitude,
+            f">= vehicle_radius + route_margin + 1.5 route_resolution = {needed:g} m above "
+            "the terrain (start and goal must be free of it on the voxel grid)",
+        )
+
+
 @dataclass(frozen=True)
 class VehicleConfig:
     """The quadrotor, eq. (1) of Bui et al. 2024.
