@@ -324,6 +324,15 @@ class Forest3DConfig:
         for name in (*non_negative, "canopy_spread", "route_margin"):
             value = getattr(self, name)
             _require(_is_number(value) and value >= 0, name, value, "a finite number >= 0 m")
+        _require_within(self.terrain_amplitude_range, "terrain_amplitude_range", 0.0, 2.0, "m")
+        lowest = self.terrain_amplitude_range[1] + self.altitude + self.vehicle_radius
+        _require(
+            self.ceiling > lowest + self.route_margin,
+            "ceiling",
+            self.ceiling,
+            f"a height above the highest start: terrain_amplitude_range max + altitude + "
+            f"vehicle_radius + route_margin = {lowest + self.route_margin:g} m",
+        )
         _require(
             _is_number(self.density) and 0 <= self.density <= 0.5,
             "density",
@@ -371,7 +380,6 @@ class Forest3DConfig:
         for name in ("branch_height_range", "limb_tip_range", "canopy_underside_range"):
             _require_within(getattr(self, name), name, 0.0, self.ceiling, "m (up to the ceiling)")
         _require_within(self.log_raise_range, "log_raise_range", 0.0, self.ceiling, "m")
-        _require_within(self.terrain_amplitude_range, "terrain_amplitude_range", 0.0, 2.0, "m")
         half = math.pi / 2
         _require_within(self.branch_pitch_range, "branch_pitch_range", -half, half, "rad")
         longest = self.log_length_range[1]
@@ -393,14 +401,6 @@ class Forest3DConfig:
             "route_resolution",
             self.route_resolution,
             "a voxel size in [0.05, 0.3] m (finer is slower: 8x the voxels per halving)",
-        )
-        lowest = self.terrain_amplitude_range[1] + self.altitude + self.vehicle_radius
-        _require(
-            self.ceiling > lowest + self.route_margin,
-            "ceiling",
-            self.ceiling,
-            f"a height above the highest start: terrain_amplitude_range max + altitude + "
-            f"vehicle_radius + route_margin = {lowest + self.route_margin:g} m",
         )
         needed = self.vehicle_radius + self.route_margin + self.route_resolution * 1.5
         _require(

@@ -499,8 +499,9 @@ def _trunks(rng, config, terrain):
 
 
 def _branches(rng, config, trunks, axes, lengths):
-    """(B, 7): branches leaving each trunk's axis at ``branch_height_range`` (clipped to
-    the trunk), pitched ``branch_pitch_range``, at a uniform yaw."""
+    """(B, 7) and their trunks' indices (B,): branches leaving each trunk's axis at
+    ``branch_height_range`` (clipped to the trunk), pitched ``branch_pitch_range``, at a
+    uniform yaw."""
     owner = np.repeat(
         np.arange(trunks.shape[0]),
         _slots(rng, config.branches_per_tree, config.clutter, trunks.shape[0]),
@@ -510,13 +511,14 @@ def _branches(rng, config, trunks, axes, lengths):
     p0 = trunks[owner, :3] + along[:, None] * axes[owner]
     direction = _unit(rng.uniform(0, 2 * math.pi, n), rng.uniform(*config.branch_pitch_range, n))
     p1 = p0 + rng.uniform(*config.branch_length_range, n)[:, None] * direction
-    return np.c_[p0, p1, rng.uniform(*config.branch_radius_range, n)]
+    return np.c_[p0, p1, rng.uniform(*config.branch_radius_range, n)], owner
 
 
 def _limbs(rng, config, trunks, axes, lengths):
-    """(L, 7): hanging limbs from a trunk's axis, ``drop`` above their tip, out to a tip
-    ``limb_tip_range`` above the trunk's base at a ``limb_reach_range`` horizontal reach;
-    a limb whose attachment would lie above its trunk's top is not grown."""
+    """(L, 7) and their trunks' indices (L,): hanging limbs from a trunk's axis, ``drop``
+    above their tip, out to a tip ``limb_tip_range`` above the trunk's base at a
+    ``limb_reach_range`` horizontal reach; a limb whose attachment would lie above its
+    trunk's top is not grown."""
     n_trees = trunks.shape[0]
     owner = np.repeat(
         np.arange(n_trees), _slots(rng, config.limbs_per_tree, config.clutter, n_trees)
@@ -530,12 +532,13 @@ def _limbs(rng, config, trunks, axes, lengths):
     p0 = trunks[owner, :3] + along[:, None] * axes[owner]
     p1 = np.c_[p0[:, :2] + reach[:, None] * _unit(yaw, np.zeros(n))[:, :2], trunks[owner, 2] + tip]
     grown = along <= lengths[owner]
-    return np.c_[p0, p1, rng.uniform(*config.branch_radius_range, n)][grown]
+    return np.c_[p0, p1, rng.uniform(*config.branch_radius_range, n)][grown], owner[grown]
 
 
 def _canopy(rng, config, trunks, lengths):
-    """(C, 4): canopy spheres within ``canopy_spread`` of a trunk's top, their underside
-    ``canopy_underside_range`` above its base, kept where that is below the top."""
+    """(C, 4) and their trunks' indices (C,): canopy spheres within ``canopy_spread`` of
+    a trunk's top, their underside ``canopy_underside_range`` above its base, kept where
+    that is below the top."""
     n_trees = trunks.shape[0]
     owner = np.repeat(
         np.arange(n_trees), _slots(rng, config.canopy_per_tree, config.clutter, n_trees)
@@ -549,7 +552,8 @@ def _canopy(rng, config, trunks, lengths):
         + offset[:, None] * _unit(rng.uniform(0, 2 * math.pi, n), np.zeros(n))[:, :2]
     )
     spheres = np.c_[xy, trunks[owner, 2] + underside + radius, radius]
-    return spheres[underside < trunks[owner, 5] - trunks[owner, 2]]
+    kept = underside < trunks[owner, 5] - trunks[owner, 2]
+    return spheres[kept], owner[kept]
 
 
 def _uniform_xy(rng, config, n):
@@ -597,8 +601,8 @@ def _segment_distances(capsules: np.ndarray, point: np.ndarray) -> np.ndarray:
 
 
 def _clear_of(shapes: np.ndarray, points: tuple[np.ndarray, ...], radius: float) -> np.ndarray:
-    """The rows of ``shapes`` (capsules (N, 7) or spheres (N, 4)) whose surface keeps
-    ``radius`` from every point of ``points``."""
+    """(N,) bool: the rows of ``shapes`` (capsules (N, 7) or spheres (N, 4)) whose surface
+    keeps ``radius`` from every point of ``points``."""
     keep = np.ones(shapes.shape[0], dtype=bool)
     for point in points:
         if shapes.shape[1] == 7:
@@ -606,7 +610,7 @@ def _clear_of(shapes: np.ndarray, points: tuple[np.ndarray, ...], radius: float)
         else:
             distance = np.linalg.norm(shapes[:, :3] - point, axis=1) - shapes[:, 3]
         keep &= distance >= radius
-    return shapes[keep]
+    return keep
 
 
 def flight_bounds(config: Forest3DConfig) -> np.ndarray:
@@ -628,17 +632,23 @@ def _draw(rng: np.random.Generator, config: Forest3DConfig, bounds: np.ndarray) 
     ends[:, 1] = rng.uniform(-config.lateral_spread, config.lateral_spread, 2)
     start, goal = np.c_[ends, _ground(terrain, ends) + config.altitude]
     trunks, axes, lengths = _trunks(rng, config, terrain)
-    shapes = {
-        "trunks": trunks,
+    n_trees = trunks.shape[0]
+    carried = {
         "branches": _branches(rng, config, trunks, axes, lengths),
         "limbs": _limbs(rng, config, trunks, axes, lengths),
         "canopy": _canopy(rng, config, trunks, lengths),
-        "bushes": _bushes(rng, config, terrain, trunks.shape[0]),
-        "logs": _logs(rng, config, terrain, trunks.shape[0]),
     }
-    kept = {
-        kind: _clear_of(rows, (start, goal), config.clear_radius) for kind, rows in shapes.items()
+    loose = {
+        "bushes": _bushes(rng, config, terrain, n_trees),
+        "logs": _logs(rng, config, terrain, n_trees),
     }
+    # A trunk too near start or goal goes with all it carries; any other shape by itself.
+    standing = _clear_of(trunks, (start, goal), config.clear_radius)
+    kept = {"trunks": trunks[standing]}
+    for kind, (rows, owner) in carried.items():
+        kept[kind] = rows[_clear_of(rows, (start, goal), config.clear_radius) & standing[owner]]
+    for kind, rows in loose.items():
+        kept[kind] = rows[_clear_of(rows, (start, goal), config.clear_radius)]
     return dict(kept, heights=heights, origin=origin, amplitude=amplitude, start=start, goal=goal)
 
 
