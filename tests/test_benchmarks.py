@@ -138,3 +138,12 @@ def test_bench_env_reports_both_workloads(capsys) -> None:
     assert lines[2].split()[:2] == ["sparse", "sample"]
     # action_space.sample() flies into something within 300 steps, repeatedly.
     assert int(lines[2].split()[-2]) >= 2  # episodes, then their mean length
+
+
+def test_bench_world3d_times_and_counts_the_forests(capsys) -> None:
+    out = _main(capsys, "bench_world3d", "--seeds", "2")
+    lines = out.splitlines()
+    assert lines[2].startswith("with the route check") and lines[3].startswith("without")
+    for row in ("start's altitude", "any one altitude", "column projection"):
+        assert row in out
+    assert "draws per forest" in lines[-1]

@@ -365,9 +365,15 @@ def test_the_column_projection_sees_a_wall_with_a_hole_as_closed() -> None:
     )
 
 
-def test_start_or_goal_against_a_shape_has_no_route() -> None:
-    scene = _flat_scene(np.array([[0.6, -2.0, 1.3, 0.6, 2.0, 1.3, 0.1]]))
-    assert find_routes(scene, START, GOAL, BOUNDS, INFLATED, H).route is False
+def test_start_or_goal_nearer_than_the_step_to_its_voxel_has_no_route() -> None:
+    # A log 0.4 m below the start (it needs 0.3 + 1.5 * 0.1 m); the centre of the start's
+    # voxel, 0.05 m higher and aside, is free: only the start's own check refuses it.
+    log = np.array([[0.6, -2.0, 0.47, 0.6, 2.0, 0.47, WALL_R]])
+    assert clearance(START, 1.0, _flat_scene(log)) == pytest.approx(0.4)
+    assert free_voxels(_flat_scene(log), BOUNDS, INFLATED, H).free[_index(START)]
+    assert find_routes(_flat_scene(log), START, GOAL, BOUNDS, INFLATED, H).route is False
+    assert find_routes(_flat_scene(log), GOAL, START, BOUNDS, INFLATED, H).route is False
+    assert find_routes(_flat_scene(log[:0]), START, GOAL, BOUNDS, INFLATED, H).route is True
 
 
 # --------------------------------------------------------------------------------------

@@ -75,8 +75,8 @@ _CANDIDATES_PER_TREE = 50
 # against the shapes that can reach it only.
 _TILE = 8
 # How far beyond the needed clearance the route check asks for distances [m]: one
-# clearance decides up to this far up its column (more reach, more shapes per tile).
-_STRIDE_REACH = 0.6
+# clearance decides up to this far up its column (1.0 m: fastest of 0.6, 1.0, 2.0).
+_STRIDE_REACH = 1.0
 
 
 class Routes(NamedTuple):
@@ -190,12 +190,13 @@ def _near_terrain_top(x, y, reach, scene):
 
 
 @numba.njit(cache=True)
-def _free_tile(free, ranges, box, h, need, scene, shapes):
+def _free_tile(free, ranges, box, h, need, terrain, shapes):
     """Mark free the voxels ``free[i0:i1, j0:j1, :]`` (``ranges`` = (i0, i1, j0, j1))
     whose centre lies inside the box ``box[1]``..``box[2]`` (x, y, and z below ``box[2,
     2]``) and has clearance >= ``need`` [m]; ``box[0]`` is the grid's corner, ``h`` the
-    voxel size [m]. ``scene`` holds the terrain and ``shapes`` the same shapes without
-    it, every shape within ``need + _STRIDE_REACH`` of the tile.
+    voxel size [m]. ``terrain`` holds the terrain alone and ``shapes`` every shape
+    within ``need`` of the tile's columns, without the terrain (a shape farther away
+    cannot block a voxel of the tile, whatever the stride).
 
     Each column is walked upwards in strides: clearance is 1-Lipschitz, so a centre at
     clearance d decides the ``|d - need| / h`` voxels above it as well (free when d >=
@@ -213,13 +214,13 @@ def _free_tile(free, ranges, box, h, need, scene, shapes):
             point[1] = box[0, 1] + (j + 0.5) * h
             if point[1] < box[1, 1] or point[1] > box[2, 1]:
                 continue
-            ground = _near_terrain_top(point[0], point[1], need, scene) + need
+            ground = _near_terrain_top(point[0], point[1], need, terrain) + need
             k = 0
             while k < top:
                 point[2] = box[0, 2] + (k + 0.5) * h
                 near_ground = point[2] < ground
                 if near_ground:
-                    d = clearance(point, need, scene)
+                    d = min(clearance(point, need, shapes), clearance(point, need, terrain))
                 else:
                     d = clearance(point, reach, shapes)
                 # Voxels k .. k + decided share this one's verdict (at least itself).
@@ -257,10 +258,12 @@ def free_voxels(
     need = inflated_radius + resolution / 2
     # Row 0: the grid's corner; rows 1, 2: the box a free centre must lie in.
     box = np.array([low, low + inflated_radius, high - inflated_radius])
-    reach = scene.bounds[:, 3] + need + _STRIDE_REACH
+    reach = scene.bounds[:, 3] + need
     n_caps = scene.capsules.shape[0]
-    terrain = scene.heights if scene.heights.size else None
-    origin = (float(scene.origin[0]), float(scene.origin[1]))
+    no_grid = np.zeros((0, 0))
+    terrain = scene._replace(
+        capsules=np.zeros((0, 7)), spheres=np.zeros((0, 4)), bounds=np.zeros((0, 4))
+    )
     for i0 in range(0, shape[0], _TILE):
         i1 = min(i0 + _TILE, shape[0])
         for j0 in range(0, shape[1], _TILE):
@@ -271,11 +274,16 @@ def free_voxels(
             dx = np.maximum(np.maximum(x_lo - scene.bounds[:, 0], scene.bounds[:, 0] - x_hi), 0)
             dy = np.maximum(np.maximum(y_lo - scene.bounds[:, 1], scene.bounds[:, 1] - y_hi), 0)
             near = dx * dx + dy * dy < reach * reach
-            capsules, spheres = scene.capsules[near[:n_caps]], scene.spheres[near[n_caps:]]
-            tile = make_scene(capsules, spheres, terrain, origin, scene.cell)
-            bare = make_scene(capsules, spheres)
+            # The tile's shapes (rows of the scene's arrays, so bounds still match), no terrain.
+            shapes = scene._replace(
+                capsules=scene.capsules[near[:n_caps]],
+                spheres=scene.spheres[near[n_caps:]],
+                bounds=scene.bounds[near],
+                heights=no_grid,
+                cell_top=no_grid,
+            )
             ranges = np.array([i0, i1, j0, j1], dtype=np.int64)
-            _free_tile(free, ranges, box, float(resolution), float(need), tile, bare)
+            _free_tile(free, ranges, box, float(resolution), float(need), terrain, shapes)
     return VoxelGrid(free=free, low=low.copy(), resolution=float(resolution))
 
 
