@@ -30,7 +30,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--density", type=float, default=None)
     parser.add_argument("--clutter", type=float, default=None)
     args = parser.parse_args(argv)
-    changes = {k: v for k, v in (("density", args.density), ("clutter", args.clutter)) if v}
+    pairs = (("density", args.density), ("clutter", args.clutter))
+    changes = {k: v for k, v in pairs if v is not None}
     config = dataclasses.replace(Forest3DConfig(), **changes)
     generate_forest3d(config, np.random.default_rng(0))  # compile
     times: dict[str, list[float]] = {"with": [], "without": []}

@@ -13,8 +13,8 @@ draws, from one ``np.random.Generator`` and :class:`~uav_nav_gym.config.Forest3D
 - **canopy**: spheres around a trunk's top, their underside above ``canopy_underside``;
 - **bushes**: spheres centred at most their radius above the terrain;
 - **fallen logs**: capsules lying on the terrain with one end raised;
-- start and goal at ``altitude`` above the terrain under them; every shape closer than
-  ``clear_radius`` to either is dropped.
+- start and goal at ``altitude`` above the terrain under them; a trunk closer than
+  ``clear_radius`` to either is dropped with all it carries, any other shape by itself.
 
 ``clutter`` (the share of 3D obstacles) fills each slot of branches, limbs and canopy per
 trunk and of bushes and logs per trunk with that chance; ``density`` scales them all with
@@ -33,15 +33,22 @@ search is a compiled flood fill. It is a sufficient test: a route through a gap 
 than a voxel's slack may exist and go unseen; then the forest is redrawn, at most
 ``max_attempts`` times.
 
-**Altitude changes.** A forest *needs altitude changes* when it has a route but no
-*level* one: the same flood fill with vertical moves allowed only in the start's and the
-goal's columns (climb or descend there, fly one layer of voxels between them) does not
-reach the goal. At the defaults, 31 of 50 seeds (62%, seeds 0-49) need altitude changes
-(``python benchmarks/bench_world3d.py --seeds 50``).
+**Altitude changes** (:class:`Routes`, :func:`column_route_exists`). A forest *needs
+altitude changes* (``Forest3D.needs_altitude_change``) when it has a route but none at
+the start's altitude: the same flood fill with horizontal steps in the start's layer of
+voxels only and vertical steps only in the goal's column does not reach the goal.
+Measured on seeds 0-49 of the defaults (``python benchmarks/bench_world3d.py --seeds
+50``): 22 of 50 forests (44%) need altitude changes; none lacks a route at some single
+altitude (climb above the start, fly one layer, descend above the goal: 0 of 50); the
+inflated 2D projection of the shapes in the flight band (what a planner of occupied
+columns sees) disconnects start from goal on 50 of 50. The share moves steeply with the
+knobs (30 seeds each): clutter 0 gives 0%, clutter 0.5 10%, density 0.08 3%, density
+0.12 with clutter 1 93%.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -64,6 +71,8 @@ __all__ = [
     "generate_forest3d",
     "reachable",
 ]
+
+logger = logging.getLogger(__name__)
 
 KINDS: tuple[str, ...] = ("trunks", "branches", "limbs", "logs", "canopy", "bushes")
 """The shape kinds of a :class:`Forest3D`: four of capsules, then two of spheres."""
@@ -339,8 +348,8 @@ def reachable(
         grid: the free voxels.
         start: a voxel index (all False when it is not free).
         vertical: (nx, ny) bool, the columns in which vertical steps are allowed; None
-            allows them everywhere (the 3D route). Only the start's and goal's columns
-            gives the level routes of the module docstring.
+            allows them everywhere (the 3D route); the goal's column alone, or the
+            start's and the goal's, give the single-altitude routes of :class:`Routes`.
     """
     if vertical is None:
         vertical = np.ones(grid.free.shape[:2], dtype=np.bool_)
@@ -478,6 +487,16 @@ def _trunk_bases(rng, config):
         if gaps.size == 0 or gaps.min() >= config.min_gap:
             kept[count] = x, y, r
             count += 1
+    if count < wanted:
+        logger.warning(
+            "density %.3f trunks/m^2 does not fit with min_gap=%.2f m: placed %d of %d "
+            "trunks after %d candidates; lower density or min_gap for the full count",
+            config.density,
+            config.min_gap,
+            count,
+            wanted,
+            candidates.shape[0],
+        )
     return kept[:count]
 
 
