@@ -471,3 +471,10 @@ def test_a_bad_config_names_the_field_and_what_is_valid(field: str, value, hint:
         Forest3DConfig(**{field: value})
     message = str(error.value)
     assert message.startswith(f"{field}=") and "expected" in message and hint in message
+
+
+def test_the_forests_arrays_are_read_only(forests) -> None:
+    forest = forests[0]
+    for name in (*KINDS, "start", "goal", "bounds"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(forest, name)[..., 0] = 1.0

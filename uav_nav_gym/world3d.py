@@ -114,6 +114,7 @@ class Forest3D:
             (capsules: trunks, branches, limbs, logs in that order; spheres: canopy, then
             bushes).
         start, goal: (3,) float64 world frame [m], ``altitude`` above the terrain.
+            This and the arrays below are read-only (the scene holds its own copies).
         bounds: (2, 3) float64 the flight volume's low and high corners [m]
             (``z`` from 0, the terrain's lowest point, to the ceiling).
         trunks, branches, limbs, logs: (N_kind, 7) float64 capsule rows
@@ -679,6 +680,13 @@ def _draw(rng: np.random.Generator, config: Forest3DConfig, bounds: np.ndarray) 
     return dict(kept, heights=heights, origin=origin, amplitude=amplitude, start=start, goal=goal)
 
 
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only C-contiguous float64 copy of ``array``."""
+    out = np.array(array, dtype=np.float64, order="C")
+    out.flags.writeable = False
+    return out
+
+
 def generate_forest3d(
     config: Forest3DConfig, rng: np.random.Generator, *, check_route: bool = True
 ) -> Forest3D:
@@ -716,10 +724,10 @@ def generate_forest3d(
                 continue
         return Forest3D(
             scene=scene,
-            start=drawn["start"],
-            goal=drawn["goal"],
-            bounds=bounds,
-            **{kind: drawn[kind] for kind in KINDS},
+            start=_read_only(drawn["start"]),
+            goal=_read_only(drawn["goal"]),
+            bounds=_read_only(bounds),
+            **{kind: _read_only(drawn[kind]) for kind in KINDS},
             terrain_amplitude=drawn["amplitude"],
             attempts=attempt,
             routes=routes,
