@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from uav_nav_gym import config as config_module
 from uav_nav_gym.config import (
     EnvConfig,
+    Forest3DConfig,
     ForestConfig,
     LidarConfig,
     RewardConfig,
@@ -153,6 +154,23 @@ def _bad_severity(bad: st.SearchStrategy, low: float, high: float) -> st.SearchS
 
 
 BAD_PROBABILITY = _at_most(0.0, exclude=True) | _at_least(1.0, exclude=True)
+
+
+def _bad_within(low: float, high: float) -> st.SearchStrategy:
+    """(min, max) pairs violating low <= min <= max <= high."""
+    finite = st.floats(-1e6, 1e6)
+    return st.one_of(
+        st.tuples(_at_most(low, exclude=True), st.just(high)),
+        st.tuples(st.just(low), _at_least(high, exclude=True)),
+        st.tuples(finite, finite).filter(lambda p: p[0] > p[1]),
+        st.tuples(finite),
+        st.tuples(finite, finite, finite),
+    )
+
+
+F3D = Forest3DConfig()
+# The least start-and-goal clearance the 3D route check needs (clear_radius, altitude).
+F3D_NEEDED = F3D.vehicle_radius + F3D.route_margin + 1.5 * F3D.route_resolution
 HOVER = VehicleConfig().hover_thrust
 # The out-of-range values of each field, from the valid ranges its docstring states.
 OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
@@ -255,6 +273,62 @@ OUT_OF_RANGE: dict[str, st.SearchStrategy] = {
         _at_most(0.0, exclude=True) | _at_least(EnvConfig().time_limit, exclude=True), 0.0, 0.1
     ),
     "EnvConfig.action_delay_probability": BAD_PROBABILITY,
+    # The 3D forest (tests/test_world3d.py checks what it generates).
+    **{
+        f"Forest3DConfig.{name}": _at_most(0.0)
+        for name in ("length", "width", "terrain_cell", "terrain_wavelength", "vehicle_radius")
+    },
+    **{
+        f"Forest3DConfig.{name}": _at_most(0.0, exclude=True)
+        for name in (
+            "start_offset",
+            "end_margin",
+            "min_gap",
+            "canopy_spread",
+            "route_margin",
+            "bushes_per_tree",
+            "logs_per_tree",
+        )
+    },
+    **{
+        f"Forest3DConfig.{name}": _bad_pairs()
+        for name in (
+            "trunk_radius_range",
+            "trunk_height_range",
+            "branch_radius_range",
+            "branch_length_range",
+            "limb_drop_range",
+            "limb_reach_range",
+            "canopy_radius_range",
+            "bush_radius_range",
+            "log_radius_range",
+        )
+    },
+    **{
+        f"Forest3DConfig.{name}": _bad_within(0.0, F3D.ceiling)
+        for name in ("branch_height_range", "limb_tip_range", "canopy_underside_range")
+    },
+    **{
+        f"Forest3DConfig.{name}": st.integers(max_value=-1)
+        for name in ("branches_per_tree", "limbs_per_tree", "canopy_per_tree")
+    },
+    "Forest3DConfig.ceiling": _at_most(
+        F3D.terrain_amplitude_range[1] + F3D.altitude + F3D.vehicle_radius + F3D.route_margin
+    ),
+    "Forest3DConfig.altitude": _at_most(F3D_NEEDED, exclude=True),
+    "Forest3DConfig.clear_radius": _at_most(F3D_NEEDED, exclude=True),
+    "Forest3DConfig.lateral_spread": _at_most(0.0, exclude=True) | _at_least(F3D.width / 2),
+    "Forest3DConfig.density": _at_most(0.0, exclude=True) | _at_least(0.5, exclude=True),
+    "Forest3DConfig.clutter": BAD_PROBABILITY,
+    "Forest3DConfig.max_lean": _at_most(0.0, exclude=True) | _at_least(math.pi / 4),
+    "Forest3DConfig.branch_pitch_range": _bad_within(-math.pi / 2, math.pi / 2),
+    "Forest3DConfig.log_raise_range": _bad_within(0.0, F3D.ceiling),
+    "Forest3DConfig.log_length_range": _bad_pairs()
+    | st.tuples(st.just(1.0), _at_least(min(F3D.length, F3D.width) / 2, exclude=True)),
+    "Forest3DConfig.terrain_amplitude_range": _bad_within(0.0, 2.0),
+    "Forest3DConfig.terrain_roughness": _at_most(0.1, exclude=True) | _at_least(0.9, exclude=True),
+    "Forest3DConfig.route_resolution": _at_most(0.05, exclude=True) | _at_least(0.3, exclude=True),
+    "Forest3DConfig.max_attempts": st.integers(max_value=0),
 }
 # Values that are no number at all, whatever the field: non-finite floats, bools (a bool is
 # an int to Python, never a valid count or length here) and strings.
