@@ -367,50 +367,6 @@ def cells_connected(free: np.ndarray, si: int, sj: int, gi: int, gj: int) -> boo
             else:
                 b += 1
     return _root(parent, start_run) == _root(parent, goal_run)
-    # A blocked border of one cell spares the bounds checks; cells are flat indices.
-    width = ny + 2
-    open_ = np.zeros((nx + 2) * width, dtype=np.uint8)
-    for i in range(nx):
-        for j in range(ny):
-            if free[i, j]:
-                open_[(i + 1) * width + j + 1] = 1
-    steps = np.array(
-        [-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1], dtype=np.int64
-    )
-    goal = (gi + 1) * width + gj + 1
-    stack = np.empty(nx * ny, dtype=np.int64)
-    stack[0] = (si + 1) * width + sj + 1
-    open_[stack[0]] = 0  # visited cells are closed
-    top = 1
-    while top > 0:
-        top -= 1
-        cell = stack[top]
-        if cell == goal:
-            return True
-        for k in range(8):
-            neighbour = cell + steps[k]
-            if open_[neighbour]:
-                open_[neighbour] = 0
-                stack[top] = neighbour
-                top += 1
-    return False
-    seen = np.zeros((nx, ny), dtype=np.bool_)
-    stack = np.empty(nx * ny, dtype=np.int64)
-    seen[si, sj] = True
-    stack[0] = si * ny + sj
-    top = 1
-    while top > 0:
-        top -= 1
-        i, j = divmod(stack[top], ny)
-        if i == gi and j == gj:
-            return True
-        for a in range(max(i - 1, 0), min(i + 2, nx)):
-            for b in range(max(j - 1, 0), min(j + 2, ny)):
-                if free[a, b] and not seen[a, b]:
-                    seen[a, b] = True
-                    stack[top] = a * ny + b
-                    top += 1
-    return False
 
 
 def _stamp_disks(
