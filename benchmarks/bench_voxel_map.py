@@ -16,13 +16,11 @@ DDA indexing each layer in 3D; ``_reference_voxel_map.py``), on a map of its own
 updates taking turns scan by scan; the last line gives the per-scan ratio and checks that
 every layer came out bit-identical.
 
-Figures (2 cores, loaded by a long evaluation; five runs): integrate_scan 0.54-0.91 ms
-median, the 0d3cf0a kernel 0.60-1.01 ms, per-scan ratio 0.89-0.95 (quartiles 0.86-1.02,
-the higher figures while the test suite ran beside); insert_points 0.04-0.08 ms. In the
-MPC (``bench_mpc.py --preset paper --every 1000 --repeats 1``; base 46201f6, 0d3cf0a and
-this kernel alternated, five rounds) the map update is 0.13-0.19 / 0.88-1.37 / 0.74-0.81
-ms median and the decision 1.37-2.11 / 2.09-3.29 / 1.87-2.04 ms: this kernel / base is
-1.36 median [0.92, 1.42] per round, above the issue's 1.3x.
+Figures (2 cores, loaded by two other jobs; three runs): integrate_scan 0.39-0.40 ms
+median, the 0d3cf0a kernel 0.57-0.59 ms, per-scan ratio 0.67-0.68 (quartiles 0.65-0.72);
+insert_points 0.04 ms. (Before the walk was written out in the scan's loop, 09a2ce9: a
+ratio of 0.89-0.95.) What the update costs the MPC's whole decision, against release
+0.2 and the previous commit: ``bench_safe_speed.py --against PATH`` (docs/benchmarks.md).
 
 Run: .venv/bin/python benchmarks/bench_voxel_map.py [--scans 300]
 """

@@ -236,8 +236,8 @@ def _cell_of(x, y, z, geometry, shape):
     return i, j, k
 
 
-@njit(cache=True)
-def _axis_setup(a, d, t0, cell, n):
+@njit(cache=True, inline="always")
+def _axis_setup(a, d, t0, cell):
     """DDA set-up along one axis (cell coordinates): (step, t_max, t_delta)."""
     x = a + t0 * d
     if d > 0.0:
@@ -247,7 +247,7 @@ def _axis_setup(a, d, t0, cell, n):
     return 0, np.inf, np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip(a, d, n, t0, t1):
     """The segment's parameter interval [t0, t1] clipped to the slab [0, n) of one axis."""
     if d == 0.0:
@@ -262,132 +262,122 @@ def _clip(a, d, n, t0, t1):
 
 
 @njit(cache=True)
-def _carve(start, end, include_end, scan, flat, layers, geometry, model):
-    """Lower every cell the segment start -> end (world [m]) passes through (once per
-    scan), by an exact DDA in cell coordinates (Amanatides and Woo), clipped to the grid.
-    The end cell is included only if ``include_end``. Returns the number of cells that
-    stopped being occupied. Scalars only: this runs once per beam.
-
-    ``flat`` holds 1D views of the stamp, log-odds and occupied layers: the walk keeps a
-    flat index beside (i, j, k), so a visit costs one index per layer instead of three
-    (the cells visited, their order and their values are the 3D walk's,
-    ``tests/test_voxel_map_fast.py`` against ``benchmarks/_reference_voxel_map.py``)."""
-    nx, ny, nz = layers.occupied.shape
-    inv = geometry.inv_res
-    ax = (start[0] - geometry.low[0]) * inv
-    ay = (start[1] - geometry.low[1]) * inv
-    az = (start[2] - geometry.low[2]) * inv
-    dx = (end[0] - start[0]) * inv
-    dy = (end[1] - start[1]) * inv
-    dz = (end[2] - start[2]) * inv
-    t0, t1 = _clip(ax, dx, nx, 0.0, 1.0)
-    t0, t1 = _clip(ay, dy, ny, t0, t1)
-    t0, t1 = _clip(az, dz, nz, t0, t1)
-    if t0 >= t1:
-        return 0
-    i = min(max(math.floor(ax + t0 * dx), 0), nx - 1)
-    j = min(max(math.floor(ay + t0 * dy), 0), ny - 1)
-    k = min(max(math.floor(az + t0 * dz), 0), nz - 1)
-    last_i = math.floor(ax + dx)
-    last_j = math.floor(ay + dy)
-    last_k = math.floor(az + dz)
-    si, ti, di = _axis_setup(ax, dx, t0, i, nx)
-    sj, tj, dj = _axis_setup(ay, dy, t0, j, ny)
-    sk, tk, dk = _axis_setup(az, dz, t0, k, nz)
-    # The walk never leaves the grid, so an end cell outside it is never reached: -1
-    # stands for it (the flat index of an out-of-range (i, j, k) may alias a real cell).
-    inside = 0 <= last_i < nx and 0 <= last_j < ny and 0 <= last_k < nz
-    last = (last_i * ny + last_j) * nz + last_k if inside else -1
-    at = (i * ny + j) * nz + k
-    step_i, step_j, step_k = si * ny * nz, sj * nz, sk
-    freed = 0
-    stamp, log_odds, occupied = flat
-    miss, lower, threshold = model.miss, model.lower, model.occupied
-    limit = 3 + abs(last_i - i) + abs(last_j - j) + abs(last_k - k)
-    for _ in range(limit + 1):
-        at_end = at == last
-        if at_end and not include_end:
-            break
-        if stamp[at] != scan:
-            stamp[at] = scan
-            # _update inlined for the miss: this is the kernel's inner loop.
-            value = max(log_odds[at] + miss, lower)
-            log_odds[at] = value
-            if occupied[at] and value < threshold:
-                _set_occupied(i, j, k, False, layers, geometry)
-                freed += 1
-        if at_end:
-            break
-        if ti <= tj and ti <= tk:
-            if ti > t1:
-                break
-            i += si
-            ti += di
-            if i < 0 or i >= nx:
-                break
-            at += step_i
-        elif tj <= tk:
-            if tj > t1:
-                break
-            j += sj
-            tj += dj
-            if j < 0 or j >= ny:
-                break
-            at += step_j
-        else:
-            if tk > t1:
-                break
-            k += sk
-            tk += dk
-            if k < 0 or k >= nz:
-                break
-            at += step_k
-    return freed
-
-
-@njit(cache=True)
 def _integrate(origin, points, hits, trusted, layers, geometry, model):
     """One scan: beams from ``origin`` (3,) to ``points`` (N, 3) world [m], ``hits`` (N,)
     bool. Hits first (a cell hit in this scan is not also carved), then every beam carves
     the cells before its return (a beam without one: up to ``free_range``, if
-    ``trusted`` (N,) bool). Returns (cells newly occupied, cells freed)."""
+    ``trusted`` (N,) bool) by an exact DDA in cell coordinates (Amanatides and Woo),
+    clipped to the grid; a beam without a return carves its end cell too. Returns (cells
+    newly occupied, cells freed).
+
+    The walk is written out in the beam loop, on 1D views of the stamp, log-odds and
+    occupied layers with a flat index kept beside (i, j, k), rather than called per beam:
+    a call that takes the layers costs about as much as a 30-cell walk in reference
+    counting alone (``benchmarks/bench_voxel_map.py``). The cells visited, their order and
+    their values are those of the reference walk (``tests/test_voxel_map_fast.py``
+    against ``benchmarks/_reference_voxel_map.py``)."""
     layers.counts[1] += 1
     scan = np.int32(layers.counts[1])
     shape = layers.occupied.shape
-    occupied = 0
-    freed = 0
-    for n in range(points.shape[0]):
+    occupied_cells = 0
+    for n in range(points.shape[0]):  # the hits, before any carving
         if not hits[n]:
             continue
         i, j, k = _cell_of(points[n, 0], points[n, 1], points[n, 2], geometry, shape)
         if i < 0 or layers.stamp[i, j, k] == scan:
             continue
         layers.stamp[i, j, k] = scan
-        change = _update(i, j, k, model.hit, layers, geometry, model)
-        if change > 0:
-            occupied += 1
-    # 1D views (no copy) of the C-contiguous layers, for the flat walk of _carve.
-    flat = (layers.stamp.reshape(-1), layers.log_odds.reshape(-1), layers.occupied.reshape(-1))
-    end = np.empty(3)
+        if _update(i, j, k, model.hit, layers, geometry, model) > 0:
+            occupied_cells += 1
+    nx, ny, nz = layers.occupied.shape
+    stamp = layers.stamp.reshape(-1)
+    log_odds = layers.log_odds.reshape(-1)
+    occupied = layers.occupied.reshape(-1)
+    miss, lower, threshold = model.miss, model.lower, model.occupied
+    free_range = model.free_range
+    inv = geometry.inv_res
+    o0, o1, o2 = origin[0], origin[1], origin[2]
+    ax = (o0 - geometry.low[0]) * inv
+    ay = (o1 - geometry.low[1]) * inv
+    az = (o2 - geometry.low[2]) * inv
+    freed = 0
     for n in range(points.shape[0]):
-        if not (np.isfinite(points[n, 0]) and np.isfinite(points[n, 1])):
+        e0, e1, e2 = points[n, 0], points[n, 1], points[n, 2]
+        if not (np.isfinite(e0) and np.isfinite(e1) and np.isfinite(e2)):
             continue
-        if not np.isfinite(points[n, 2]):
+        include_end = not hits[n]
+        if include_end:
+            if not trusted[n]:
+                continue
+            length = math.sqrt((e0 - o0) ** 2 + (e1 - o1) ** 2 + (e2 - o2) ** 2)
+            if length > free_range and length > 0.0:
+                scale = free_range / length
+                e0 = o0 + (e0 - o0) * scale
+                e1 = o1 + (e1 - o1) * scale
+                e2 = o2 + (e2 - o2) * scale
+        dx = (e0 - o0) * inv
+        dy = (e1 - o1) * inv
+        dz = (e2 - o2) * inv
+        t0, t1 = _clip(ax, dx, nx, 0.0, 1.0)
+        t0, t1 = _clip(ay, dy, ny, t0, t1)
+        t0, t1 = _clip(az, dz, nz, t0, t1)
+        if t0 >= t1:
             continue
-        if not hits[n] and not trusted[n]:
-            continue
-        for axis in range(3):
-            end[axis] = points[n, axis]
-        if not hits[n]:
-            length = math.sqrt(
-                (end[0] - origin[0]) ** 2 + (end[1] - origin[1]) ** 2 + (end[2] - origin[2]) ** 2
-            )
-            if length > model.free_range and length > 0.0:
-                scale = model.free_range / length
-                for axis in range(3):
-                    end[axis] = origin[axis] + (end[axis] - origin[axis]) * scale
-        freed += _carve(origin, end, not hits[n], scan, flat, layers, geometry, model)
-    return occupied, freed
+        i = min(max(math.floor(ax + t0 * dx), 0), nx - 1)
+        j = min(max(math.floor(ay + t0 * dy), 0), ny - 1)
+        k = min(max(math.floor(az + t0 * dz), 0), nz - 1)
+        last_i = math.floor(ax + dx)
+        last_j = math.floor(ay + dy)
+        last_k = math.floor(az + dz)
+        si, ti, di = _axis_setup(ax, dx, t0, i)
+        sj, tj, dj = _axis_setup(ay, dy, t0, j)
+        sk, tk, dk = _axis_setup(az, dz, t0, k)
+        # The walk never leaves the grid, so an end cell outside it is never reached: -1
+        # stands for it (the flat index of an out-of-range (i, j, k) may alias a real cell).
+        inside = 0 <= last_i < nx and 0 <= last_j < ny and 0 <= last_k < nz
+        last = (last_i * ny + last_j) * nz + last_k if inside else -1
+        at = (i * ny + j) * nz + k
+        step_i, step_j, step_k = si * ny * nz, sj * nz, sk
+        limit = 3 + abs(last_i - i) + abs(last_j - j) + abs(last_k - k)
+        for _ in range(limit + 1):
+            at_end = at == last
+            if at_end and not include_end:
+                break
+            if stamp[at] != scan:
+                stamp[at] = scan
+                # _update inlined for the miss: this is the kernel's inner loop.
+                value = max(log_odds[at] + miss, lower)
+                log_odds[at] = value
+                if occupied[at] and value < threshold:
+                    _set_occupied(i, j, k, False, layers, geometry)
+                    freed += 1
+            if at_end:
+                break
+            if ti <= tj and ti <= tk:
+                if ti > t1:
+                    break
+                i += si
+                ti += di
+                if i < 0 or i >= nx:
+                    break
+                at += step_i
+            elif tj <= tk:
+                if tj > t1:
+                    break
+                j += sj
+                tj += dj
+                if j < 0 or j >= ny:
+                    break
+                at += step_j
+            else:
+                if tk > t1:
+                    break
+                k += sk
+                tk += dk
+                if k < 0 or k >= nz:
+                    break
+                at += step_k
+    return occupied_cells, freed
 
 
 @njit(cache=True)
