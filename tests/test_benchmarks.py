@@ -147,3 +147,11 @@ def test_bench_world3d_times_and_counts_the_forests(capsys) -> None:
     for row in ("start's altitude", "any one altitude", "column projection"):
         assert row in out
     assert "draws per forest" in lines[-1]
+
+
+def test_bench_optimal_path3d_compares_with_the_exact_2d_d_star(capsys) -> None:
+    out = _main(capsys, "bench_optimal_path3d", "--seeds", "5", "--forests3d", "0")
+    row = out.splitlines()[2].split()
+    exact, found = float(row[1]), float(row[2])
+    assert exact - 1e-6 <= found <= exact * 1.005
+    assert "target: within 0.5%" in out.splitlines()[-1]
