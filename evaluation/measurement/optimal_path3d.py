@@ -248,19 +248,54 @@ def segment_clear(scene: Scene, a, b, radius: float, tolerance: float = 1e-6) ->
 # --------------------------------------------------------------------------------------
 
 
+class _Nodes(NamedTuple):
+    """The search's nodes: the voxels of ``free`` (nx, ny, nz) bool, centred at ``low +
+    (index + 0.5) h``, but for node ``s_node``, at ``start`` (3,), and ``g_node``, at
+    ``goal`` (3,) [m]; node ``(i * ny + j) * nz + k`` is voxel (i, j, k)."""
+
+    free: np.ndarray
+    low: np.ndarray
+    h: float
+    start: np.ndarray
+    goal: np.ndarray
+    s_node: int
+    g_node: int
+
+
+class _Shapes(NamedTuple):
+    """What a line-of-sight test reads: the radius r and tolerance [m], the scene, its
+    terrain alone and the binned shapes."""
+
+    radius: float
+    tolerance: float
+    scene: Scene
+    terrain: Scene
+    bins: _Bins
+
+
 @numba.njit(cache=True)
-def _position(v, ny, nz, low, h, start, goal, s_node, g_node, out):
-    if v == s_node:
-        out[:] = start
-    elif v == g_node:
-        out[:] = goal
+def _position(v, nodes, out):
+    """Fill ``out`` (3,) with node ``v``'s position [m]."""
+    if v == nodes.s_node:
+        out[:] = nodes.start
+    elif v == nodes.g_node:
+        out[:] = nodes.goal
     else:
+        _, ny, nz = nodes.free.shape
         k = v % nz
         j = (v // nz) % ny
         i = v // (ny * nz)
-        out[0] = low[0] + (i + 0.5) * h
-        out[1] = low[1] + (j + 0.5) * h
-        out[2] = low[2] + (k + 0.5) * h
+        out[0] = nodes.low[0] + (i + 0.5) * nodes.h
+        out[1] = nodes.low[1] + (j + 0.5) * nodes.h
+        out[2] = nodes.low[2] + (k + 0.5) * nodes.h
+
+
+@numba.njit(cache=True)
+def _sees(a, b, shapes):
+    clear, _ = _segment_clear(
+        a, b, shapes.radius, shapes.tolerance, shapes.scene, shapes.terrain, shapes.bins
+    )
+    return clear
 
 
 @numba.njit(cache=True)
@@ -269,9 +304,11 @@ def _distance(a, b):
 
 
 @numba.njit(cache=True)
-def _lazy_theta(free, low, h, start, goal, s_node, g_node, radius, tol, scene, terrain, bins):
-    """Lazy Theta* from node ``s_node`` to ``g_node`` over ``free`` (nx, ny, nz);
-    returns (parent (nx*ny*nz,) int64, -1 where unreached, expanded count, found)."""
+def _lazy_theta(nodes, shapes):
+    """Lazy Theta* from ``nodes.s_node`` to ``nodes.g_node`` over the free voxels; returns
+    (parent (nx*ny*nz,) int64, -1 where unreached, expanded count, found)."""
+    free, goal = nodes.free, nodes.goal
+    s_node, g_node = nodes.s_node, nodes.g_node
     nx, ny, nz = free.shape
     size = nx * ny * nz
     g = np.full(size, np.inf)
@@ -282,18 +319,18 @@ def _lazy_theta(free, low, h, start, goal, s_node, g_node, radius, tol, scene, t
     pq = np.empty(3)
     g[s_node] = 0.0
     parent[s_node] = s_node
-    _position(s_node, ny, nz, low, h, start, goal, s_node, g_node, ps)
+    _position(s_node, nodes, ps)
     heap = [(_distance(ps, goal), 0.0, s_node)]
     expanded = 0
     while len(heap) > 0:
         _, _, s = heapq.heappop(heap)
         if closed[s]:
             continue
-        _position(s, ny, nz, low, h, start, goal, s_node, g_node, ps)
+        _position(s, nodes, ps)
         p = parent[s]
         if p != s:
-            _position(p, ny, nz, low, h, start, goal, s_node, g_node, pq)
-            ok, _ = _segment_clear(pq, ps, radius, tol, scene, terrain, bins)
+            _position(p, nodes, pq)
+            ok = _sees(pq, ps, shapes)
             if not ok:
                 # The lazy assumption failed: the best closed neighbour in sight.
                 best, best_g = -1, np.inf
@@ -309,11 +346,11 @@ def _lazy_theta(free, low, h, start, goal, s_node, g_node, radius, tol, scene, t
                             q = (a * ny + b) * nz + c
                             if q == s or not closed[q]:
                                 continue
-                            _position(q, ny, nz, low, h, start, goal, s_node, g_node, pq)
+                            _position(q, nodes, pq)
                             cand = g[q] + _distance(pq, ps)
                             if cand >= best_g:
                                 continue
-                            ok, _ = _segment_clear(pq, ps, radius, tol, scene, terrain, bins)
+                            ok = _sees(pq, ps, shapes)
                             if ok:
                                 best, best_g = q, cand
                 if best < 0:
@@ -328,7 +365,7 @@ def _lazy_theta(free, low, h, start, goal, s_node, g_node, radius, tol, scene, t
         if s == g_node:
             return parent, expanded, True
         p = parent[s]
-        _position(p, ny, nz, low, h, start, goal, s_node, g_node, pq)
+        _position(p, nodes, pq)
         k0 = s % nz
         j0 = (s // nz) % ny
         i0 = s // (ny * nz)
@@ -341,7 +378,7 @@ def _lazy_theta(free, low, h, start, goal, s_node, g_node, radius, tol, scene, t
                     n = (a * ny + b) * nz + c
                     if n == s or closed[n] or not (free[a, b, c] or n == g_node):
                         continue
-                    _position(n, ny, nz, low, h, start, goal, s_node, g_node, pn)
+                    _position(n, nodes, pn)
                     cand = g[p] + _distance(pq, pn)
                     if cand < g[n]:
                         g[n] = cand
@@ -496,22 +533,20 @@ def optimal_path3d(
         return none
     grid = free_voxels(scene, box, float(inflated_radius), float(resolution))
     s_node, g_node = _node_of(grid, s, "start"), _node_of(grid, g, "goal")
-    parent, expanded, found = _lazy_theta(
-        grid.free, grid.low, grid.resolution, s, g, s_node, g_node,
-        float(inflated_radius), float(tolerance), scene, sight.terrain, sight.bins,
-    )  # fmt: skip
+    nodes = _Nodes(grid.free, grid.low, grid.resolution, s, g, s_node, g_node)
+    shapes = _Shapes(float(inflated_radius), float(tolerance), scene, sight.terrain, sight.bins)
+    parent, expanded, found = _lazy_theta(nodes, shapes)
     if not found:
         return OptimalPath3D(
             math.inf, straight, math.inf, math.nan, trav, np.zeros((0, 3)), expanded
         )
-    nodes = [g_node]
-    while nodes[-1] != s_node:
-        nodes.append(int(parent[nodes[-1]]))
-    ny, nz = grid.free.shape[1:]
+    chain = [g_node]
+    while chain[-1] != s_node:
+        chain.append(int(parent[chain[-1]]))
     points = []
-    for v in reversed(nodes):
+    for v in reversed(chain):
         out = np.empty(3)
-        _position(v, ny, nz, grid.low, grid.resolution, s, g, s_node, g_node, out)
+        _position(v, nodes, out)
         points.append(out)
     path = _shorten(points, sight)
     length = _length(path) - goal_radius

@@ -61,6 +61,11 @@ default with ``settings="tuned"``) the held yaw turns a dead lidar sector, found
 :class:`~planners.blind_sector.BlindSectorMonitor`, away from the goal's direction when it
 faces forward.
 
+With ``planning="3d"`` (:mod:`planners.mpc.planning3d`, for ``UAVForest3D-v0``) the map
+spans the whole flight band, JPS runs on the inflated 3D voxels and keeps each waypoint's
+altitude, the path check and the safe speed read voxel states along 3D samples, and the
+collision cost measures 3D distances; the column mode above is the default.
+
 With ``estimate_disturbance`` (default with ``settings="tuned"``), the external
 acceleration ``d`` estimated by :class:`~planners.disturbance.DisturbanceObserver` enters
 the prediction as a constant over the horizon (offset-free MPC: ``v' = a - D v + d``, so
@@ -99,6 +104,14 @@ from planners.mpc.lookahead import (
     first_unsafe,
     sample_polyline,
     sample_ray,
+)
+from planners.mpc.planning3d import (
+    PLANNING_MODES,
+    clear_along_velocity,
+    nearest_free_cell,
+    obstacle_ahead,
+    sample_polyline3d,
+    sample_ray3d,
 )
 from planners.mpc.problem import ACCELERATION, MpcParameters, MpcSolution, MpcSolver
 from planners.mpc.voxel_map import OccupancyParameters, VoxelMap
@@ -238,6 +251,9 @@ class MpcPolicy:
     observation, ``v_ref`` is ``MpcParameters.reference_speed`` (1 m/s, the paper's).
     Every other option given explicitly overrides the settings.
 
+    ``planning``: ``"columns"`` (default: on occupied columns at one altitude) or
+    ``"3d"`` (on the voxels, free to change altitude; :mod:`planners.mpc.planning3d`).
+
     ``estimate_disturbance`` (offset-free prediction and compensation of the estimated
     external acceleration), ``probabilistic_map`` (the log-odds map), ``blind_sector_yaw``
     and ``safe_speed`` (the speed from which it can stop inside seen space; needs the
@@ -253,6 +269,7 @@ class MpcPolicy:
         "probabilistic_map",
         "blind_sector_yaw",
         "safe_speed",
+        "planning",
         *_PLANNER_FIELDS,
         *_SOLVER_FIELDS,
     )
@@ -267,6 +284,7 @@ class MpcPolicy:
         probabilistic_map: bool | None = None,
         blind_sector_yaw: bool | None = None,
         safe_speed: bool | None = None,
+        planning: str = "columns",
         **options: Any,
     ) -> None:
         unknown = sorted(set(options) - set(self.OPTIONS))
@@ -295,6 +313,13 @@ class MpcPolicy:
                     f"{flag}={value!r} is invalid: expected True, False or None (None: True "
                     "with settings='tuned', False with settings='paper')."
                 )
+        if planning not in PLANNING_MODES:
+            raise ValueError(
+                f"planning={planning!r} is invalid: expected one of {PLANNING_MODES} "
+                "('columns' on occupied columns at one altitude, for UAVForest-v0; '3d' on "
+                "the voxels, free to change altitude, for UAVForest3D-v0)."
+            )
+        self.planning = planning
         self.spec = spec
         self.settings = settings
         self.adapt_to_speed = settings == "tuned" if adapt_to_speed is None else adapt_to_speed
@@ -326,7 +351,6 @@ class MpcPolicy:
         self.stopping = self._stopping_for(self.parameters)
         self._map: VoxelMap | None = None
         self._searched = False
-        self._columns: np.ndarray | None = None
         self._path: np.ndarray | None = None
         self._steps_since_plan = 0
         self._previous: MpcSolution | None = None
@@ -356,6 +380,9 @@ class MpcPolicy:
         }
         if self.settings == "tuned":
             values.update(self._tuned_values())
+            if self.planning == "3d":
+                # A voxel blocks only itself: the collision cost measures 3D distances.
+                values["obstacle_shape"] = "point"
         else:
             values.update(max_jerk=MpcParameters.max_jerk, jerk_weight=MpcParameters.jerk_weight)
         if self.adapt_to_speed:
@@ -410,7 +437,6 @@ class MpcPolicy:
         self.blind_sector.reset()
         self._map = None
         self._searched = False
-        self._columns = None
         self._path = None
         self._steps_since_plan = 0
         self._previous = None
@@ -526,7 +552,6 @@ class MpcPolicy:
         position = np.asarray(obs["position"], dtype=np.float64)
         if self._map is None:
             self._map = self._new_map(position, np.asarray(obs["goal"], dtype=np.float64))
-            self._columns = self._map.blocked_columns
             self._yaw = yaw_from_quaternion(obs["attitude"])
         voxels = self._map
         if self.probabilistic_map and type(self)._map_points is MpcPolicy._map_points:
@@ -549,7 +574,6 @@ class MpcPolicy:
             # good; a subclass that supplies its own map points (the privileged oracle's
             # true trunks) has them inserted the same way, as certain occupancy.
             voxels.insert_points(self._map_points(obs, position))
-        self._columns = voxels.blocked_columns
 
     def _map_points(self, obs: Observation, position: np.ndarray) -> np.ndarray:
         """(K, 3) world-frame points [m] mapped this step as occupied: the lidar returns.
@@ -573,7 +597,8 @@ class MpcPolicy:
         # flight altitude; clipping the grid at altitude - band hid every trunk until
         # ~1 m away at 4 m/s. Ground returns (below ground_margin) are left out.
         low[2] = low[2] + self.planner.ground_margin
-        high[2] = min(high[2], max(position[2], goal[2]) + band)
+        if self.planning == "columns":
+            high[2] = min(high[2], max(position[2], goal[2]) + band)
         resolution = self.planner.resolution
         cells = float(np.prod((high - low) / resolution))
         if cells > _MAX_MAP_CELLS:
@@ -601,7 +626,6 @@ class MpcPolicy:
         :func:`_planning_grid`) if the path is stale, missing or blocked; True if it was
         re-run."""
         assert self._map is not None
-        assert self._columns is not None
         self._steps_since_plan += 1
         due = self._steps_since_plan >= self.planner.replan_every
         # After a failed search, retry only when due: proving that no path exists can
@@ -612,16 +636,22 @@ class MpcPolicy:
             return False
         self._searched = True
         self._steps_since_plan = 0
-        grid = _planning_grid(self._columns)
-        start = _nearest_free_cell(grid, self._planning_cell(position, layer=1))
-        target = _nearest_free_cell(grid, self._planning_cell(goal, layer=1))
+        if self.planning == "3d":
+            grid = np.array(self._map.inflated)
+            start = nearest_free_cell(grid, self._map.world_to_index(position, clip=True))
+            target = nearest_free_cell(grid, self._map.world_to_index(goal, clip=True))
+        else:
+            grid = _planning_grid(self._map.blocked_columns)
+            start = _nearest_free_cell(grid, self._planning_cell(position, layer=1))
+            target = _nearest_free_cell(grid, self._planning_cell(goal, layer=1))
         result = jps_search(grid, start, target) if start and target else None
         if result is None or not result.found:
             self._path = None
             return True
         cells = _shortcut(grid, result.path)
         waypoints = np.array([self._map.index_to_world(cell) for cell in cells])
-        waypoints[:, 2] = goal[2]
+        if self.planning == "columns":
+            waypoints[:, 2] = goal[2]
         waypoints[0] = position
         waypoints[-1] = goal
         self._path = waypoints
@@ -646,11 +676,14 @@ class MpcPolicy:
         _, samples = self._path_ahead(position, math.inf)
         if len(samples) < 3:
             return True
+        if self.planning == "3d":
+            return not blocked_between_free(self._map.voxel_states(samples, seen=False)[0])
         return not blocked_between_free(self._map.columns_blocked(samples))
 
     def _path_ahead(self, position: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
         """(K,) arc lengths [m] from the vehicle's projection on the path, every half cell
-        up to ``length`` or the path's end, and the (K, 2) horizontal points there [m]."""
+        up to ``length`` or the path's end, and the (K, 2) horizontal points there [m]
+        ((K, 3) points and 3D arc lengths with ``planning="3d"``)."""
         assert self._path is not None and self._map is not None
         path = self._path
         here = position.tobytes()
@@ -658,12 +691,15 @@ class MpcPolicy:
         if cached is None or cached[0] is not path or cached[1] != here:
             # Asked twice a step (the path check, the safe speed) for the same answer; the
             # cache holds the path itself, so a new path is never mistaken for it.
-            cumulative = self._arc_lengths(horizontal=True)
+            cumulative = self._arc_lengths(horizontal=self.planning == "columns")
             start = arc_length_of_projection(path, cumulative, position)
             cached = self._projection = (path, here, cumulative, start)
         _, _, cumulative, start = cached
         end = min(start + length, cumulative[-1])
-        return sample_polyline(path, cumulative, start, end, 0.5 * self._map.resolution)
+        step = 0.5 * self._map.resolution
+        if self.planning == "3d":
+            return sample_polyline3d(path, cumulative, start, end, step)
+        return sample_polyline(path, cumulative, start, end, step)
 
     def _arc_lengths(self, horizontal: bool) -> np.ndarray:
         """(K,) arc length [m] of the path at each waypoint, horizontally or in 3D; kept
@@ -726,6 +762,8 @@ class MpcPolicy:
         """Whether an occupied column lies within lidar range ahead of the vehicle (in the
         half-plane its horizontal velocity points into): then there may be something to
         steer around, and the steering reserve applies."""
+        if self.planning == "3d":
+            return obstacle_ahead(position, velocity, obstacles, self.spec.lidar.max_range)
         if len(obstacles) == 0:
             return False
         offset = obstacles[:, :2] - position[:2]
@@ -740,6 +778,11 @@ class MpcPolicy:
         the occupied columns ``obstacles`` (M, 3) [m]: the collision course a stop brakes
         along (inf if none, or all but still). Exact against the cells' centres, with no
         inflation margin: passing a trunk close by is the plan's business."""
+        if self.planning == "3d" and self._map is not None:
+            reach = self.spec.radius + self._map.resolution * math.sqrt(0.75)
+            return clear_along_velocity(
+                position, velocity, obstacles, reach + self.planner.stop_margin
+            )
         planar = np.asarray(velocity[:2], dtype=np.float64)
         norm = float(np.linalg.norm(planar))
         if norm < 0.1 or len(obstacles) == 0 or self._map is None:
@@ -760,6 +803,12 @@ class MpcPolicy:
         """Like :meth:`_path_ahead` along the straight line of the horizontal velocity (the
         line a stop brakes along); empty when the vehicle is all but still."""
         assert self._map is not None
+        if self.planning == "3d":
+            speed = float(np.linalg.norm(velocity))
+            if speed < 0.1:
+                return np.zeros(0), np.zeros((0, 3))
+            direction = np.asarray(velocity, dtype=np.float64) / speed
+            return sample_ray3d(position, direction, length, 0.5 * self._map.resolution)
         planar = np.asarray(velocity[:2], dtype=np.float64)
         norm = float(np.linalg.norm(planar))
         if norm < 0.1:
@@ -774,7 +823,10 @@ class MpcPolicy:
         assert self._map is not None
         if len(offsets) < 2:
             return math.inf
-        blocked, seen = self._map.column_states(samples)
+        if self.planning == "3d":
+            blocked, seen = self._map.voxel_states(samples)
+        else:
+            blocked, seen = self._map.column_states(samples)
         # A blocked column's inflation already holds the vehicle's radius; space never
         # seen does not, so the vehicle's front must stop short of it.
         return first_unsafe(offsets, blocked, seen, blocking, self.spec.radius)
@@ -860,6 +912,8 @@ def _load_kernels() -> None:
     first_unsafe(offsets, blocked, seen, True, 0.1)
     blocked_between_free(blocked)
     sample_ray(path[0], np.array([1.0, 0.0]), 1.0, 0.1)
+    voxels.voxel_states(sample_polyline3d(path, cumulative, start, cumulative[-1], 0.1)[1])
+    sample_ray3d(path[0], np.array([1.0, 0.0, 0.0]), 1.0, 0.1)
 
 
 @functools.cache

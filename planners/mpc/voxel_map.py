@@ -521,6 +521,39 @@ def _column_lookup(points, low, res, column_blocked, stamp, blocked, seen):
                 break
 
 
+@njit(cache=True)
+def _voxel_lookup(points, low, res, inflated, stamp, blocked, seen):
+    """Fill ``blocked`` and ``seen`` (K,) bool for the cells of ``points`` (K, 3) world [m]
+    (:meth:`VoxelMap.voxel_states`); a point outside the grid (or not finite) is blocked
+    and unseen. An empty ``stamp`` leaves every point unseen."""
+    nx, ny, nz = inflated.shape
+    check = stamp.shape[0] > 0
+    for n in range(points.shape[0]):
+        blocked[n] = True
+        seen[n] = False
+        x = (points[n, 0] - low[0]) / res
+        y = (points[n, 1] - low[1]) / res
+        z = (points[n, 2] - low[2]) / res
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        i, j, k = math.floor(x), math.floor(y), math.floor(z)
+        if not (0 <= i < nx and 0 <= j < ny and 0 <= k < nz):
+            continue
+        blocked[n] = inflated[i, j, k] > 0
+        if not check:
+            continue
+        for a in range(max(i - 1, 0), min(i + 2, nx)):
+            for b in range(max(j - 1, 0), min(j + 2, ny)):
+                for c in range(max(k - 1, 0), min(k + 2, nz)):
+                    if stamp[a, b, c] != 0:
+                        seen[n] = True
+                        break
+                if seen[n]:
+                    break
+            if seen[n]:
+                break
+
+
 def _vector3(value, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
@@ -716,6 +749,27 @@ class VoxelMap:
             self.low,
             self.resolution,
             self._layers.column_blocked,
+            self._layers.stamp if seen else self._layers.stamp[:0],
+            blocked,
+            known,
+        )
+        return blocked, known
+
+    def voxel_states(self, points, seen: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The 3D counterpart of :meth:`column_states`, for the MPC's 3D planning mode: for
+        (K, 3) world points [m], (whether each point's cell is in :attr:`inflated`, whether
+        it or one of its 26 neighbours was ever updated), in one pass (the second all
+        False unless ``seen``). Points outside the grid are blocked and unseen."""
+        xyz = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ValueError(f"points must be (K, 3) world points [m], got shape {xyz.shape}.")
+        blocked = np.empty(len(xyz), dtype=np.bool_)
+        known = np.empty(len(xyz), dtype=np.bool_)
+        _voxel_lookup(
+            xyz,
+            self.low,
+            self.resolution,
+            self._layers.inflated,
             self._layers.stamp if seen else self._layers.stamp[:0],
             blocked,
             known,
