@@ -1,6 +1,7 @@
 """uav_nav_gym: a Gymnasium drone-navigation benchmark with lidar, ``UAVForest-v0``.
 
-``import uav_nav_gym`` registers ``UAVForest-v0`` (string entry point, so
+``import uav_nav_gym`` registers ``UAVForest-v0`` and ``UAVForest3D-v0`` (the same env
+class in the 3D world, :func:`uav_nav_gym.env.make_forest3d`; string entry points, so
 ``gym.make("uav_nav_gym:UAVForest-v0")`` works too).
 """
 
@@ -12,6 +13,7 @@ from gymnasium.envs.registration import register, registry
 
 from uav_nav_gym.config import (
     EnvConfig,
+    Forest3DConfig,
     ForestConfig,
     LidarConfig,
     RewardConfig,
@@ -21,14 +23,19 @@ from uav_nav_gym.config import (
 from uav_nav_gym.spec import VehicleSpec
 
 ENV_ID = "UAVForest-v0"
+ENV_ID_3D = "UAVForest3D-v0"
 
+# The env enforces its own time limit (config.time_limit) and reports it as truncation.
 if ENV_ID not in registry:
-    # The env enforces its own time limit (config.time_limit) and reports it as truncation.
     register(id=ENV_ID, entry_point="uav_nav_gym.env:UAVForestEnv")
+if ENV_ID_3D not in registry:
+    register(id=ENV_ID_3D, entry_point="uav_nav_gym.env:make_forest3d")
 
 __all__ = [
     "ENV_ID",
+    "ENV_ID_3D",
     "EnvConfig",
+    "Forest3DConfig",
     "ForestConfig",
     "LidarConfig",
     "RewardConfig",

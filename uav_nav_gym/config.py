@@ -16,10 +16,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
-PresetName = Literal["default", "sparse", "dense", "paper"]
+PresetName = Literal["default", "sparse", "dense", "paper", "forest3d"]
 MAX_TARGET_SPEED = 5.0
 """Upper bound of a commanded cruise speed [m/s] (and of ``obs["target_speed"]``)."""
 PRESET_NAMES: tuple[str, ...] = ("default", "sparse", "dense", "paper")
+"""The presets of the 2D world (``UAVForest-v0``): what the evaluation suites fly."""
+PRESET_NAMES_3D: tuple[str, ...] = ("forest3d",)
+"""The presets of the 3D world (``UAVForest3D-v0``); not yet flown by the evaluation."""
+WorldName = Literal["forest", "forest3d"]
 MAX_PHYSICS_RATE = 10_000.0
 """Upper bound of ``EnvConfig.physics_rate`` [Hz] (1,000 RK4 substeps per 0.1 s step)."""
 
@@ -417,6 +421,15 @@ class Forest3DConfig:
             f">= vehicle_radius + route_margin + 1.5 route_resolution = {needed:g} m above "
             "the terrain (start and goal must be free of it on the voxel grid)",
         )
+
+    @property
+    def flight_volume(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(lower, upper) corners of the flight volume, world frame [m]: ``end_margin``
+        beyond start and goal along x, the forest's width, z from 0 (the terrain's lowest
+        point) to ``ceiling``."""
+        reach = self.start_offset + self.end_margin
+        half = self.width / 2
+        return (-reach, -half, 0.0), (self.length + reach, half, self.ceiling)
 
 
 @dataclass(frozen=True)
@@ -938,6 +951,13 @@ class EnvConfig:
             delay, and an episode without it flies every action at once).
         mismatch: per-episode model mismatch (:class:`MismatchConfig`), off by default;
             ``env.vehicle_spec`` keeps the nominal vehicle.
+        forest3d: None (the default) flies the 2D world of ``UAVForest-v0`` (vertical
+            trunks on flat ground, drawn by ``forest``); a :class:`Forest3DConfig` flies
+            the 3D world of ``UAVForest3D-v0`` instead (:mod:`uav_nav_gym.world3d`), whose
+            flight volume is the 3D forest's own (:attr:`Forest3DConfig.flight_volume`):
+            then ``forest``, ``ceiling`` and ``lateral_margin`` belong to the 2D world and
+            are not used. Its ``vehicle_radius`` (the route check's) must equal
+            ``vehicle.radius``.
     """
 
     forest: ForestConfig = field(default_factory=ForestConfig)
@@ -956,6 +976,7 @@ class EnvConfig:
     action_delay: float | tuple[float, float] = 0.0
     mismatch: MismatchConfig = field(default_factory=MismatchConfig)
     action_delay_probability: float = 1.0
+    forest3d: Forest3DConfig | None = None
 
     def __post_init__(self) -> None:
         for name, kind in (
@@ -1016,6 +1037,26 @@ class EnvConfig:
             "a finite margin >= 0 m",
         )
         self._validate_robustness()
+        self._validate_world()
+
+    def _validate_world(self) -> None:
+        """The 3D world's checks (``forest3d``)."""
+        world = self.forest3d
+        _require(
+            world is None or isinstance(world, Forest3DConfig),
+            "forest3d",
+            world,
+            "None (the 2D world) or a Forest3DConfig (the 3D world)",
+        )
+        if world is not None:
+            _require(
+                world.vehicle_radius == self.vehicle.radius,
+                "forest3d",
+                world,
+                f"a Forest3DConfig whose vehicle_radius ({world.vehicle_radius} m) equals "
+                f"vehicle.radius ({self.vehicle.radius} m), so the guaranteed route is "
+                "certified for the vehicle that flies it; set both to the same radius",
+            )
 
     def _validate_robustness(self) -> None:
         """The robustness options' checks that need the rest of the config."""
@@ -1094,8 +1135,17 @@ class EnvConfig:
         return round(self.time_limit / self.control_period)
 
     @property
+    def world(self) -> WorldName:
+        """``"forest"`` (the 2D world, ``forest3d`` is None) or ``"forest3d"``."""
+        return "forest" if self.forest3d is None else "forest3d"
+
+    @property
     def flight_volume(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """(lower, upper) corners of the allowed flight volume, world frame [m]."""
+        """(lower, upper) corners of the allowed flight volume, world frame [m]: the 3D
+        forest's (:attr:`Forest3DConfig.flight_volume`) in the 3D world, else from
+        ``forest``, ``lateral_margin`` and ``ceiling``."""
+        if self.forest3d is not None:
+            return self.forest3d.flight_volume
         x_low = -self.forest.start_offset - self.lateral_margin
         x_high = self.forest.length + self.forest.start_offset + self.lateral_margin
         half = self.forest.width / 2
@@ -1108,10 +1158,19 @@ def delay_substeps(delay: float, substep_duration: float) -> int:
     return max(0, math.ceil(delay / substep_duration - 1e-9))
 
 
+LIDAR_3D = LidarConfig(channels=32, elevation_fov=math.radians(30.0), max_range=5.0)
+"""The lidar of the ``forest3d`` preset: 32 channels over +-30 degrees, 90 azimuth bins
+(4 degrees, as the 2D world's lidar), 5 m; 2,880 beams."""
+
+
 def preset(name: str) -> EnvConfig:
     """The named preset: ``default`` (0.1 trees/m^2), ``sparse`` (0.05), ``dense`` (0.2),
     or ``paper`` (Bui et al. 2024: size 0.5 m, range 3 m, tau 0.1 s, drag 0.5, start and
-    goal 30 m apart on a straight line, one fixed dense forest between them)."""
+    goal 30 m apart on a straight line, one fixed dense forest between them), all of the
+    2D world; ``forest3d``: the 3D world (``Forest3DConfig()``, the default vehicle,
+    :data:`LIDAR_3D`), the preset of ``UAVForest3D-v0``."""
+    if name == "forest3d":
+        return EnvConfig(lidar=LIDAR_3D, forest3d=Forest3DConfig())
     if name == "default":
         return EnvConfig()
     if name == "sparse":
@@ -1130,7 +1189,9 @@ def preset(name: str) -> EnvConfig:
             clear_radius=1.0,
         )
         return EnvConfig(forest=forest)
-    raise ValueError(f"preset={name!r} is unknown: expected one of {', '.join(PRESET_NAMES)}.")
+    raise ValueError(
+        f"preset={name!r} is unknown: expected one of {', '.join(PRESET_NAMES + PRESET_NAMES_3D)}."
+    )
 
 
 def with_forest(config: EnvConfig, **changes: object) -> EnvConfig:

@@ -135,9 +135,24 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from uav_nav_gym import dynamics, rewards, sensors, simulation, world
+from uav_nav_gym import (
+    dynamics,
+    lidar3d,
+    rewards,
+    sensors,
+    simulation,
+    simulation3d,
+    world,
+    world3d,
+)
 from uav_nav_gym.actions import ACTION_DIM, action_to_command, validate_action
-from uav_nav_gym.config import MAX_TARGET_SPEED, EnvConfig, LidarConfig, delay_substeps
+from uav_nav_gym.config import (
+    MAX_TARGET_SPEED,
+    PRESET_NAMES_3D,
+    EnvConfig,
+    LidarConfig,
+    delay_substeps,
+)
 from uav_nav_gym.config import preset as preset_config
 from uav_nav_gym.latency import ActuationQueue
 from uav_nav_gym.randomization import draw_severity, episode_has
@@ -145,6 +160,9 @@ from uav_nav_gym.spec import VehicleSpec
 from uav_nav_gym.wind import WindField
 
 RESET_OPTION_KEYS: tuple[str, ...] = ("trees", "start", "goal")
+RESET_OPTION_KEYS_3D: tuple[str, ...] = ("scene", "start", "goal")
+"""The reset options of the 3D world (``UAVForest3D-v0``): a hand-built
+:class:`~uav_nav_gym.geometry3d.Scene` instead of ``trees``."""
 VELOCITY_BOUND = 20.0  # m/s; far above the drag-limited terminal speed (~6 m/s)
 # Collision is checked at every physics substep and, between two, at points this far
 # apart on the path flown, so a fast vehicle cannot tunnel through a thin trunk.
@@ -191,6 +209,12 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._target_speed32 = np.zeros(1, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self._forest: world.Forest | None = None
+        # The 3D world (config.forest3d): its forest, and the beams as its scan reads them.
+        self._forest3d: world3d.Forest3D | None = None
+        self._beams3d = lidar3d.beams(self.config.lidar)
+        self._no_dead = np.zeros(self.config.lidar.num_rays, dtype=np.bool_)
+        self._no_clutter = np.empty(0)
+        self._goal = np.zeros(3)
         self._state = np.zeros(dynamics.STATE_DIM)
         self._steps = 0
         self._goal_distance = 0.0
@@ -238,31 +262,72 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     # ------------------------------------------------------------------ API
     @property
     def forest(self) -> world.Forest:
-        """The current episode's ground-truth forest (for evaluation and rendering only)."""
+        """The current episode's ground-truth forest (for evaluation and rendering only).
+
+        Raises:
+            NotAvailableIn3DError: in the 3D world (read :attr:`forest3d`; what reads a
+                2D forest, the optimal path d*, the privileged oracle and the evaluation
+                suites, is not yet available for it).
+        """
+        if self.config.forest3d is not None:
+            raise world3d.NotAvailableIn3DError(
+                "env.forest is the 2D world's forest of vertical trunks; this env flies the "
+                "3D world (UAVForest3D-v0, config.forest3d): read env.unwrapped.forest3d. "
+                "The optimal path d*, the privileged oracle and the evaluation suites read a "
+                "2D forest and are not yet available for the 3D world."
+            )
         if self._forest is None:
             raise RuntimeError("call reset() before reading the forest.")
         return self._forest
+
+    @property
+    def forest3d(self) -> world3d.Forest3D:
+        """The current episode's ground-truth 3D forest (measurement side only).
+
+        Raises:
+            ValueError: in the 2D world (``config.forest3d`` is None: read :attr:`forest`).
+        """
+        if self.config.forest3d is None:
+            raise ValueError(
+                "this env flies the 2D world (UAVForest-v0, config.forest3d is None): its "
+                "forest is env.unwrapped.forest; build the env with preset='forest3d' (or "
+                "gym.make('UAVForest3D-v0')) for a 3D forest."
+            )
+        if self._forest3d is None:
+            raise RuntimeError("call reset() before reading the forest.")
+        return self._forest3d
 
     def reset(
         self, *, seed: int | None = None, options: Mapping[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
+        valid = RESET_OPTION_KEYS if self.config.forest3d is None else RESET_OPTION_KEYS_3D
+        unknown = sorted(set(options) - set(valid))
         if unknown:
             raise ValueError(
-                f"unknown reset option(s) {unknown}: valid keys are {list(RESET_OPTION_KEYS)}."
+                f"unknown reset option(s) {unknown}: valid keys are {list(valid)}"
+                + (
+                    " (this env flies the 3D world: a hand-built scene is given as 'scene', a "
+                    "geometry3d.Scene)."
+                    if self.config.forest3d is not None
+                    else "."
+                )
             )
-        generated = world.generate_forest(self.config, self.np_random)
-        if options:
-            trees = options.get("trees", generated.trees)
-            start = options.get("start", generated.start)
-            goal = options.get("goal", generated.goal)
-            self._forest = world.validate_scene(trees, start, goal, self.config)
+        if self.config.forest3d is not None:
+            start, goal = self._reset_world3d(options)
         else:
-            self._forest = generated
-        start = np.asarray(self._forest.start, dtype=np.float64)
-        goal = np.asarray(self._forest.goal, dtype=np.float64)
+            generated = world.generate_forest(self.config, self.np_random)
+            if options:
+                trees = options.get("trees", generated.trees)
+                start = options.get("start", generated.start)
+                goal = options.get("goal", generated.goal)
+                self._forest = world.validate_scene(trees, start, goal, self.config)
+            else:
+                self._forest = generated
+            start = np.asarray(self._forest.start, dtype=np.float64)
+            goal = np.asarray(self._forest.goal, dtype=np.float64)
+        self._goal = goal
         self._goal32 = goal.astype(np.float32)
         self._target_speed32 = np.array([self._draw_target_speed()], dtype=np.float32)
         self._draw_conditions()
@@ -271,7 +336,10 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._steps = 0
         self._goal_distance = float(np.linalg.norm(goal - start))
         self._trajectory = [start.copy()]
-        clearance = world.clearance(self._forest.trees, start)
+        if self._forest3d is not None:
+            clearance = simulation3d.start_clearance(self._forest3d.scene, start)
+        else:
+            clearance = world.clearance(self._forest.trees, start)
         obs = self._observe()
         info = self._info(
             acceleration=np.zeros(3),
@@ -289,7 +357,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def step(
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        if self._forest is None:
+        if self._forest is None and self._forest3d is None:
             raise RuntimeError("call reset() before step().")
         clipped = validate_action(action)
         command = action_to_command(clipped, self.config.vehicle)
@@ -301,19 +369,37 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         )
         # Flat arguments and a plain tuple back, named here: the cheap way across numba's
         # boundary for a per-step call (uav_nav_gym.simulation's docstring).
-        advanced = simulation.AdvanceResult._make(
-            simulation.advance(
-                self._state,
-                self._commands,
-                self._still_air if self._wind is None else self._wind.advance(self.np_random),
-                vehicle.gravity,
-                true.drag,
-                true.attitude_time_constant,
-                self.config.control_period / self._substeps,
-                self._forest.trees,
-                COLLISION_SAMPLE_SPACING,
+        wind = self._still_air if self._wind is None else self._wind.advance(self.np_random)
+        if self._forest3d is None:
+            advanced = simulation.AdvanceResult._make(
+                simulation.advance(
+                    self._state,
+                    self._commands,
+                    wind,
+                    vehicle.gravity,
+                    true.drag,
+                    true.attitude_time_constant,
+                    self.config.control_period / self._substeps,
+                    self._forest.trees,
+                    COLLISION_SAMPLE_SPACING,
+                )
             )
-        )
+        else:
+            # The same dynamics; the clearance to every shape and the terrain of the 3D
+            # forest, sampled along the substeps as in the 2D world.
+            advanced = simulation.AdvanceResult._make(
+                simulation3d.advance3d(
+                    self._state,
+                    self._commands,
+                    wind,
+                    vehicle.gravity,
+                    true.drag,
+                    true.attitude_time_constant,
+                    self.config.control_period / self._substeps,
+                    self._forest3d.scene,
+                    COLLISION_SAMPLE_SPACING,
+                )
+            )
         state = self._state = advanced.state
         path_low, path_high = advanced.path_low, advanced.path_high
         clearance, swept = advanced.end_clearance, advanced.swept_clearance
@@ -327,7 +413,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         out_of_bounds = bool(
             (path_low < self._volume_low).any() or (path_high > self._volume_high).any()
         )
-        offset = self._forest.goal - position
+        offset = self._goal - position
         # Written out (not np.linalg.norm) so BatchedVecEnv's vectorised form is bit-equal.
         goal_distance = math.sqrt(
             offset[0] * offset[0] + offset[1] * offset[1] + offset[2] * offset[2]
@@ -380,6 +466,12 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'.")
             return None
+        if self.config.forest3d is not None:
+            raise world3d.NotAvailableIn3DError(
+                "render() draws the 2D world's top view (trunks as discs) and is not yet "
+                "available for the 3D world (UAVForest3D-v0); env.unwrapped.forest3d holds "
+                "the shapes and terrain to plot them yourself."
+            )
         if self._renderer is None:
             from uav_nav_gym.render import FrameRenderer
 
@@ -440,6 +532,25 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return self._faults
 
     # ------------------------------------------------------------------ internals
+    def _reset_world3d(self, options: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Draw (always, so the random stream does not depend on the options) and set the
+        episode's 3D forest, or the hand-built one of ``options``; its start and goal."""
+        config = self.config.forest3d
+        assert config is not None
+        generated = world3d.generate_forest3d(config, self.np_random, check_route=True)
+        if options:
+            self._forest3d = world3d.hand_built_forest3d(
+                options.get("scene", generated.scene),
+                options.get("start", generated.start),
+                options.get("goal", generated.goal),
+                generated.bounds,
+                self.config.vehicle.radius,
+            )
+        else:
+            self._forest3d = generated
+        forest = self._forest3d
+        return np.array(forest.start, dtype=np.float64), np.array(forest.goal, dtype=np.float64)
+
     def _draw_target_speed(self) -> float:
         # Drawn after the forest so a speed range leaves each seed's forest unchanged, and
         # not at all for a fixed speed so its random stream is the one of earlier versions.
@@ -498,11 +609,12 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._actuation.schedule(np.array(row), delay, commands)
 
     def _observe(self) -> dict[str, np.ndarray]:
-        assert self._forest is not None
         state = self._state
         lidar = self.config.lidar
         faults = self._faults
-        if faults is None:
+        if self._forest3d is not None:
+            points, hits, ranges, position, velocity, self._quaternion = self._scan3d(state)
+        elif faults is None:
             points, hits, ranges, position, velocity, self._quaternion = simulation.observe(
                 state,
                 self._forest.trees,
@@ -542,6 +654,41 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._last_obs = obs
         return obs
 
+    def _scan3d(self, state: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The 3D world's observation arrays (:func:`simulation3d.observe3d`), with this
+        episode's lidar faults when it has them (drawn as in the 2D world)."""
+        assert self._forest3d is not None
+        beams = self._beams3d
+        faults = self._faults
+        if faults is None:
+            sensed, dead, clutter, low, high = (
+                beams.max_range,
+                self._no_dead,
+                self._no_clutter,
+                0.0,
+                0.0,
+            )
+        else:
+            sensed, dead = faults.sensed_range, faults.dead
+            clutter = faults.clutter_draws(self.config.lidar.num_rays, self.np_random)
+            low, high = faults.clutter_range
+        return simulation3d.observe3d(
+            state,
+            self._forest3d.scene,
+            beams.body_directions,
+            beams.elevations,
+            beams.bins,
+            beams.max_range,
+            self._obs_low,
+            self._obs_high,
+            VELOCITY_BOUND,
+            float(sensed),
+            dead,
+            clutter,
+            float(low),
+            float(high),
+        )
+
     def _info(
         self,
         *,
@@ -578,3 +725,34 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         for name, value in terms.items():
             info[f"reward_{name}"] = float(value)
         return info
+
+
+def make_forest3d(
+    preset: str | None = None, config: EnvConfig | None = None, render_mode: str | None = None
+) -> UAVForestEnv:
+    """The entry point of ``UAVForest3D-v0``: a :class:`UAVForestEnv` of the 3D world.
+
+    Args:
+        preset: a preset of the 3D world (``"forest3d"``, the default when no config is
+            given); config: an :class:`EnvConfig` whose ``forest3d`` is set; give one of
+            the two. render_mode: as :class:`UAVForestEnv`.
+
+    Raises:
+        ValueError: a preset or config of the 2D world (that is ``UAVForest-v0``), or both
+            a preset and a config.
+    """
+    if config is None:
+        name = "forest3d" if preset is None else preset
+        if name not in PRESET_NAMES_3D:
+            raise ValueError(
+                f"preset={name!r} is not a preset of the 3D world: UAVForest3D-v0 takes "
+                f"{', '.join(PRESET_NAMES_3D)} (the 2D world's presets are UAVForest-v0's)."
+            )
+        return UAVForestEnv(preset=name, render_mode=render_mode)
+    if isinstance(config, EnvConfig) and config.forest3d is None:
+        raise ValueError(
+            "config.forest3d is None: that config flies the 2D world (UAVForest-v0); give "
+            "UAVForest3D-v0 a config with forest3d=Forest3DConfig(...), e.g. "
+            "dataclasses.replace(preset('forest3d'), ...)."
+        )
+    return UAVForestEnv(preset=preset, config=config, render_mode=render_mode)

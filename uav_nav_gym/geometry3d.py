@@ -121,39 +121,44 @@ def _rows(array: np.ndarray | None, width: int, name: str) -> np.ndarray:
     return rows
 
 
-@numba.njit(cache=True)
-def _ray_sphere(o, d, c, r):
+@numba.njit(cache=True, inline="always")
+def _ray_sphere(ox, oy, oz, dx, dy, dz, cx, cy, cz, r):
     """First t >= 0 at which the ray o + t d (|d| = 1) enters the ball (c, r); 0 if o is
-    inside it; inf if it never does."""
-    ox, oy, oz = o[0] - c[0], o[1] - c[1], o[2] - c[2]
-    cc = ox * ox + oy * oy + oz * oz - r * r
+    inside it; inf if it never does. Scalars in, so no call makes an array view."""
+    px, py, pz = ox - cx, oy - cy, oz - cz
+    cc = px * px + py * py + pz * pz - r * r
     if cc <= 0.0:
         return _INSIDE
-    b = ox * d[0] + oy * d[1] + oz * d[2]
+    b = px * dx + py * dy + pz * dz
     h = b * b - cc
     if b >= 0.0 or h < 0.0:
         return math.inf
     return -b - math.sqrt(h)
 
 
-@numba.njit(cache=True)
-def _ray_capsule(o, d, cap):
-    """First t >= 0 at which the ray o + t d (|d| = 1) enters the capsule row ``cap``.
+@numba.njit(cache=True, inline="always")
+def _ray_capsule(ox, oy, oz, dx, dy, dz, capsules, k):
+    """First t >= 0 at which the ray o + t d (|d| = 1) enters capsule row ``k``.
 
     The capsule is the union of its two end balls and the finite cylinder between them,
     so its first entry is the earliest first entry of the three parts; an entry into the
     finite cylinder through one of its flat ends lies inside that end's ball, which the
     ray entered first, so only the cylinder's curved side needs a test."""
-    r = cap[6]
-    best = min(_ray_sphere(o, d, cap[0:3], r), _ray_sphere(o, d, cap[3:6], r))
+    ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
+    ex, ey, ez = capsules[k, 3], capsules[k, 4], capsules[k, 5]
+    r = capsules[k, 6]
+    best = min(
+        _ray_sphere(ox, oy, oz, dx, dy, dz, ax, ay, az, r),
+        _ray_sphere(ox, oy, oz, dx, dy, dz, ex, ey, ez, r),
+    )
     if best == _INSIDE:
         return best
-    bax, bay, baz = cap[3] - cap[0], cap[4] - cap[1], cap[5] - cap[2]
-    oax, oay, oaz = o[0] - cap[0], o[1] - cap[1], o[2] - cap[2]
+    bax, bay, baz = ex - ax, ey - ay, ez - az
+    oax, oay, oaz = ox - ax, oy - ay, oz - az
     baba = bax * bax + bay * bay + baz * baz
-    bard = bax * d[0] + bay * d[1] + baz * d[2]
+    bard = bax * dx + bay * dy + baz * dz
     baoa = bax * oax + bay * oay + baz * oaz
-    rdoa = d[0] * oax + d[1] * oay + d[2] * oaz
+    rdoa = dx * oax + dy * oay + dz * oaz
     oaoa = oax * oax + oay * oay + oaz * oaz
     a = baba - bard * bard  # baba * |d projected off the axis|^2
     c = baba * oaoa - baoa * baoa - r * r * baba  # baba^2 * (axis distance^2 - r^2)
@@ -173,33 +178,48 @@ def _ray_capsule(o, d, cap):
     return best
 
 
-@numba.njit(cache=True)
-def _ray_triangle(o, d, p, q, s, t_max):
+@numba.njit(cache=True, inline="always")
+def _ray_triangle(ox, oy, oz, dx, dy, dz, px, py, pz, qx, qy, qz, sx, sy, sz, t_max):
     """Moller-Trumbore: the t in [0, t_max] where the ray hits triangle p, q, s; inf if
     none (both faces count)."""
-    e1x, e1y, e1z = q[0] - p[0], q[1] - p[1], q[2] - p[2]
-    e2x, e2y, e2z = s[0] - p[0], s[1] - p[1], s[2] - p[2]
-    px = d[1] * e2z - d[2] * e2y
-    py = d[2] * e2x - d[0] * e2z
-    pz = d[0] * e2y - d[1] * e2x
-    det = e1x * px + e1y * py + e1z * pz
+    e1x, e1y, e1z = qx - px, qy - py, qz - pz
+    e2x, e2y, e2z = sx - px, sy - py, sz - pz
+    hx = dy * e2z - dz * e2y
+    hy = dz * e2x - dx * e2z
+    hz = dx * e2y - dy * e2x
+    det = e1x * hx + e1y * hy + e1z * hz
     if abs(det) < 1e-14:
         return math.inf
     inv = 1.0 / det
-    tx, ty, tz = o[0] - p[0], o[1] - p[1], o[2] - p[2]
-    u = (tx * px + ty * py + tz * pz) * inv
+    tx, ty, tz = ox - px, oy - py, oz - pz
+    u = (tx * hx + ty * hy + tz * hz) * inv
     if u < 0.0 or u > 1.0:
         return math.inf
-    qx = ty * e1z - tz * e1y
-    qy = tz * e1x - tx * e1z
-    qz = tx * e1y - ty * e1x
-    v = (d[0] * qx + d[1] * qy + d[2] * qz) * inv
+    gx = ty * e1z - tz * e1y
+    gy = tz * e1x - tx * e1z
+    gz = tx * e1y - ty * e1x
+    v = (dx * gx + dy * gy + dz * gz) * inv
     if v < 0.0 or u + v > 1.0:
         return math.inf
-    t = (e2x * qx + e2y * qy + e2z * qz) * inv
+    t = (e2x * gx + e2y * gy + e2z * gz) * inv
     if t < 0.0 or t > t_max:
         return math.inf
     return t
+
+
+@numba.njit(cache=True, inline="always")
+def _ray_cell(ox, oy, oz, dx, dy, dz, t_max, h, x_lo, y_lo, cell, i, j):
+    """The first hit in [0, t_max] on cell (i, j)'s two triangles (heights ``h``, vertex
+    (0, 0) at (x_lo, y_lo)), split along the diagonal from vertex (i, j) to (i + 1, j + 1);
+    inf if none."""
+    x0 = x_lo + i * cell
+    y0 = y_lo + j * cell
+    x1, y1 = x0 + cell, y0 + cell
+    h00, h10, h11, h01 = h[i, j], h[i + 1, j], h[i + 1, j + 1], h[i, j + 1]
+    return min(
+        _ray_triangle(ox, oy, oz, dx, dy, dz, x0, y0, h00, x1, y0, h10, x1, y1, h11, t_max),
+        _ray_triangle(ox, oy, oz, dx, dy, dz, x0, y0, h00, x1, y1, h11, x0, y1, h01, t_max),
+    )
 
 
 @numba.njit(cache=True)
@@ -219,68 +239,68 @@ def _cell_triangles(scene, i, j):
     return tri
 
 
-@numba.njit(cache=True)
-def _ray_terrain(o, d, t_max, scene):
-    """First t in [0, t_max] at which the ray meets the terrain; inf if none. Visits the
-    cells under the ray's ground track in the order the ray crosses them (2D DDA) and
-    stops at the first cell with a hit."""
-    nx, ny = scene.cell_top.shape
+@numba.njit(cache=True, inline="always")
+def _ray_terrain(ox, oy, oz, dx, dy, dz, t_max, heights, cell_top, terrain_span, origin, cell):
+    """First t in [0, t_max] at which the ray meets the terrain (the fields of a
+    :class:`Scene`, passed apart: reading them out of the NamedTuple costs more per call
+    than a ray that misses); inf if none. Visits the cells under the ray's ground track
+    in the order the ray crosses them (2D DDA) and stops at the first cell with a hit."""
+    nx, ny = cell_top.shape
     if nx == 0:
         return math.inf
-    cell = scene.cell
-    x_lo, y_lo = scene.origin[0], scene.origin[1]
+    x_lo, y_lo = origin[0], origin[1]
     x_hi, y_hi = x_lo + nx * cell, y_lo + ny * cell
     # The part of the ray whose ground track lies over the grid (slabs in x and y).
     t0, t1 = 0.0, t_max
-    for axis in range(2):
-        lo = x_lo if axis == 0 else y_lo
-        hi = x_hi if axis == 0 else y_hi
-        if abs(d[axis]) < 1e-15:
-            if o[axis] < lo or o[axis] > hi:
-                return math.inf
-        else:
-            ta, tb = (lo - o[axis]) / d[axis], (hi - o[axis]) / d[axis]
-            t0 = max(t0, min(ta, tb))
-            t1 = min(t1, max(ta, tb))
+    if abs(dx) < 1e-15:
+        if ox < x_lo or ox > x_hi:
+            return math.inf
+    else:
+        ta, tb = (x_lo - ox) / dx, (x_hi - ox) / dx
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
+    if abs(dy) < 1e-15:
+        if oy < y_lo or oy > y_hi:
+            return math.inf
+    else:
+        ta, tb = (y_lo - oy) / dy, (y_hi - oy) / dy
+        t0 = max(t0, min(ta, tb))
+        t1 = min(t1, max(ta, tb))
     # ... and whose height lies within the terrain's band: above its highest vertex the ray
     # is clear, and by its lowest one it has met the surface.
-    low, high = scene.terrain_span[0], scene.terrain_span[1]
-    if d[2] < 0.0:
-        t0 = max(t0, (high - o[2]) / d[2])
-        t1 = min(t1, (low - o[2]) / d[2] + 1e-9)
-    elif d[2] > 0.0:
-        t1 = min(t1, (high - o[2]) / d[2])
-    elif o[2] > high:
+    low, high = terrain_span[0], terrain_span[1]
+    if dz < 0.0:
+        t0 = max(t0, (high - oz) / dz)
+        t1 = min(t1, (low - oz) / dz + 1e-9)
+    elif dz > 0.0:
+        t1 = min(t1, (high - oz) / dz)
+    elif oz > high:
         return math.inf
     if t0 > t1:
         return math.inf
-    x = o[0] + t0 * d[0]
-    y = o[1] + t0 * d[1]
+    x = ox + t0 * dx
+    y = oy + t0 * dy
     i = min(max(math.floor((x - x_lo) / cell), 0), nx - 1)
     j = min(max(math.floor((y - y_lo) / cell), 0), ny - 1)
-    step_i = 1 if d[0] > 0 else -1
-    step_j = 1 if d[1] > 0 else -1
-    if abs(d[0]) > 1e-15:
+    step_i = 1 if dx > 0 else -1
+    step_j = 1 if dy > 0 else -1
+    if abs(dx) > 1e-15:
         edge = x_lo + (i + (1 if step_i > 0 else 0)) * cell
-        next_i, delta_i = (edge - o[0]) / d[0], cell / abs(d[0])
+        next_i, delta_i = (edge - ox) / dx, cell / abs(dx)
     else:
         next_i, delta_i = math.inf, math.inf
-    if abs(d[1]) > 1e-15:
+    if abs(dy) > 1e-15:
         edge = y_lo + (j + (1 if step_j > 0 else 0)) * cell
-        next_j, delta_j = (edge - o[1]) / d[1], cell / abs(d[1])
+        next_j, delta_j = (edge - oy) / dy, cell / abs(dy)
     else:
         next_j, delta_j = math.inf, math.inf
     t_enter = t0
     while True:
         t_leave = min(next_i, next_j, t1)
         # The ray's height over this cell spans its heights at t_enter and t_leave.
-        z_low = o[2] + d[2] * (t_leave if d[2] < 0.0 else t_enter)
-        if z_low <= scene.cell_top[i, j]:
-            tri = _cell_triangles(scene, i, j)
-            hit = min(
-                _ray_triangle(o, d, tri[0], tri[1], tri[2], t_max),
-                _ray_triangle(o, d, tri[3], tri[4], tri[5], t_max),
-            )
+        z_low = oz + dz * (t_leave if dz < 0.0 else t_enter)
+        if z_low <= cell_top[i, j]:
+            hit = _ray_cell(ox, oy, oz, dx, dy, dz, t_max, heights, x_lo, y_lo, cell, i, j)
             if hit < math.inf:
                 return hit
         if t_leave >= t1:
@@ -312,38 +332,49 @@ def cast(origin, directions, max_range, scene):
         (B,) float64 distance to the first surface along each ray [m], ``max_range``
         where none lies within it (no return); 0 from inside a shape.
     """
-    n_caps = scene.capsules.shape[0]
+    bounds, capsules = scene.bounds, scene.capsules
+    ox, oy, oz = origin[0], origin[1], origin[2]
     # Cull once per batch: only shapes whose bounding sphere reaches within max_range.
-    near = np.empty(scene.bounds.shape[0], dtype=np.int64)
+    near = np.empty(bounds.shape[0], dtype=np.int64)
     count = 0
-    for k in range(scene.bounds.shape[0]):
-        b = scene.bounds[k]
+    for k in range(bounds.shape[0]):
         dist = math.sqrt(
-            (b[0] - origin[0]) ** 2 + (b[1] - origin[1]) ** 2 + (b[2] - origin[2]) ** 2
+            (bounds[k, 0] - ox) ** 2 + (bounds[k, 1] - oy) ** 2 + (bounds[k, 2] - oz) ** 2
         )
-        if dist - b[3] <= max_range:
+        if dist - bounds[k, 3] <= max_range:
             near[count] = k
             count += 1
     out = np.empty(directions.shape[0])
+    heights, cell_top, span = scene.heights, scene.cell_top, scene.terrain_span
+    corner, cell = scene.origin, scene.cell
     for ray in range(directions.shape[0]):
-        d = directions[ray]
-        best = _ray_terrain(origin, d, max_range, scene)
+        dx, dy, dz = directions[ray, 0], directions[ray, 1], directions[ray, 2]
+        best = _ray_terrain(
+            ox, oy, oz, dx, dy, dz, max_range, heights, cell_top, span, corner, cell
+        )
         for n in range(count):
             k = near[n]
-            b = scene.bounds[k]
-            # Skip a shape whose bounding sphere the ray misses or meets beyond best.
-            cx, cy, cz = b[0] - origin[0], b[1] - origin[1], b[2] - origin[2]
-            along = cx * d[0] + cy * d[1] + cz * d[2]
-            off2 = cx * cx + cy * cy + cz * cz - along * along
-            if off2 > b[3] * b[3] or along + b[3] < 0.0 or along - b[3] > best:
-                continue
-            if k < n_caps:
-                t = _ray_capsule(origin, d, scene.capsules[k])
-            else:
-                t = _ray_sphere(origin, d, scene.spheres[k - n_caps, 0:3], b[3])
+            t = _ray_shape(ox, oy, oz, dx, dy, dz, bounds, capsules, k, best)
             best = min(best, t)
         out[ray] = min(best, max_range)
     return out
+
+
+@numba.njit(cache=True, inline="always")
+def _ray_shape(ox, oy, oz, dx, dy, dz, bounds, capsules, k, best):
+    """The ray's first entry into shape ``k`` (a row of a scene's ``bounds``: its
+    capsules, then its spheres); inf when its bounding sphere is missed or met beyond
+    ``best``. Takes the arrays, not the scene: reading them out of the NamedTuple per call
+    costs more than the test."""
+    r = bounds[k, 3]
+    cx, cy, cz = bounds[k, 0] - ox, bounds[k, 1] - oy, bounds[k, 2] - oz
+    along = cx * dx + cy * dy + cz * dz
+    off2 = cx * cx + cy * cy + cz * cz - along * along
+    if off2 > r * r or along + r < 0.0 or along - r > best:
+        return math.inf
+    if k < capsules.shape[0]:
+        return _ray_capsule(ox, oy, oz, dx, dy, dz, capsules, k)
+    return _ray_sphere(ox, oy, oz, dx, dy, dz, bounds[k, 0], bounds[k, 1], bounds[k, 2], r)
 
 
 @numba.njit(cache=True)
@@ -358,38 +389,46 @@ def _segment_distance(p, a, b):
 
 
 @numba.njit(cache=True)
-def _triangle_distance(p, a, b, c):
+def _triangle_distance(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Distance from point p to triangle a, b, c [m] (Ericson, Real-Time Collision
-    Detection, 5.1.5: the closest point by the Voronoi region of p)."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1, d2 = np.dot(ab, ap), np.dot(ac, ap)
+    Detection, 5.1.5: the closest point by the Voronoi region of p). Scalars in and out,
+    so the call allocates nothing."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
-        q = a
+        qx, qy, qz = ax, ay, az
     else:
-        bp = p - b
-        d3, d4 = np.dot(ab, bp), np.dot(ac, bp)
-        cp = p - c
-        d5, d6 = np.dot(ab, cp), np.dot(ac, cp)
+        bpx, bpy, bpz = px - bx, py - by, pz - bz
+        d3 = abx * bpx + aby * bpy + abz * bpz
+        d4 = acx * bpx + acy * bpy + acz * bpz
+        cpx, cpy, cpz = px - cx, py - cy, pz - cz
+        d5 = abx * cpx + aby * cpy + abz * cpz
+        d6 = acx * cpx + acy * cpy + acz * cpz
         vc = d1 * d4 - d3 * d2
         vb = d5 * d2 - d1 * d6
         va = d3 * d6 - d5 * d4
         if d3 >= 0.0 and d4 <= d3:
-            q = b
+            qx, qy, qz = bx, by, bz
         elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-            q = a + (d1 / (d1 - d3)) * ab
+            w = d1 / (d1 - d3)
+            qx, qy, qz = ax + w * abx, ay + w * aby, az + w * abz
         elif d6 >= 0.0 and d5 <= d6:
-            q = c
+            qx, qy, qz = cx, cy, cz
         elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-            q = a + (d2 / (d2 - d6)) * ac
+            w = d2 / (d2 - d6)
+            qx, qy, qz = ax + w * acx, ay + w * acy, az + w * acz
         elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-            q = b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)
+            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+            qx, qy, qz = bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
         else:
             denom = 1.0 / (va + vb + vc)
-            q = a + ab * (vb * denom) + ac * (vc * denom)
-    e = p - q
-    return math.sqrt(np.dot(e, e))
+            v, w = vb * denom, vc * denom
+            qx, qy, qz = ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
+    ex, ey, ez = px - qx, py - qy, pz - qz
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
 @numba.njit(cache=True)
@@ -416,34 +455,56 @@ def clearance(point, reach, scene):
     """The exact distance from ``point`` (3,) to the nearest surface [m], negative inside
     a shape or below the terrain; shapes farther than ``reach`` [m] may be reported as
     ``reach`` (the collision check only needs to know whether the distance is below the
-    vehicle's radius)."""
+    vehicle's radius).
+
+    The terrain's cells are searched within the best distance so far of the point, the
+    height above the terrain under it included (the terrain is at most that far), and a
+    cell is skipped when the box under its highest vertex is already farther."""
+    px, py, pz = point[0], point[1], point[2]
     best = reach
-    for k in range(scene.capsules.shape[0]):
-        cap = scene.capsules[k]
-        best = min(best, _segment_distance(point, cap[0:3], cap[3:6]) - cap[6])
-    for k in range(scene.spheres.shape[0]):
-        s = scene.spheres[k]
-        dx, dy, dz = point[0] - s[0], point[1] - s[1], point[2] - s[2]
-        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz) - s[3])
-    nx, ny = scene.cell_top.shape
+    capsules, spheres = scene.capsules, scene.spheres
+    for k in range(capsules.shape[0]):
+        ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
+        bx, by, bz = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
+        qx, qy, qz = px - ax, py - ay, pz - az
+        ll = bx * bx + by * by + bz * bz
+        t = 0.0 if ll <= 0.0 else min(max((qx * bx + qy * by + qz * bz) / ll, 0.0), 1.0)
+        dx, dy, dz = qx - t * bx, qy - t * by, qz - t * bz
+        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz) - capsules[k, 6])
+    for k in range(spheres.shape[0]):
+        dx, dy, dz = px - spheres[k, 0], py - spheres[k, 1], pz - spheres[k, 2]
+        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz) - spheres[k, 3])
+    cell_top = scene.cell_top
+    nx, ny = cell_top.shape
     if nx > 0:
-        under = terrain_height(point[0], point[1], scene)
-        if point[2] < under:
-            return min(best, point[2] - under)
-        # The cells within ``best`` of the point in x and y hold the nearest triangle.
+        under = terrain_height(px, py, scene)
+        if pz < under:
+            return min(best, pz - under)
+        # The terrain is at most the height above it away (inf off the grid).
+        best = min(best, pz - under)
         cell = scene.cell
-        i0 = max(math.floor((point[0] - best - scene.origin[0]) / cell), 0)
-        i1 = min(math.floor((point[0] + best - scene.origin[0]) / cell), nx - 1)
-        j0 = max(math.floor((point[1] - best - scene.origin[1]) / cell), 0)
-        j1 = min(math.floor((point[1] + best - scene.origin[1]) / cell), ny - 1)
+        x_lo, y_lo = scene.origin[0], scene.origin[1]
+        h = scene.heights
+        # The cells within ``best`` of the point in x and y hold the nearest triangle.
+        i0 = max(math.floor((px - best - x_lo) / cell), 0)
+        i1 = min(math.floor((px + best - x_lo) / cell), nx - 1)
+        j0 = max(math.floor((py - best - y_lo) / cell), 0)
+        j1 = min(math.floor((py + best - y_lo) / cell), ny - 1)
         for i in range(i0, i1 + 1):
+            x0 = x_lo + i * cell
+            x1 = x0 + cell
+            gx = max(x0 - px, px - x1, 0.0)
             for j in range(j0, j1 + 1):
-                if point[2] - scene.cell_top[i, j] >= best:
+                y0 = y_lo + j * cell
+                y1 = y0 + cell
+                gy = max(y0 - py, py - y1, 0.0)
+                gz = max(pz - cell_top[i, j], 0.0)
+                if gx * gx + gy * gy + gz * gz >= best * best:
                     continue
-                tri = _cell_triangles(scene, i, j)
+                h00, h10, h11, h01 = h[i, j], h[i + 1, j], h[i + 1, j + 1], h[i, j + 1]
                 best = min(
                     best,
-                    _triangle_distance(point, tri[0], tri[1], tri[2]),
-                    _triangle_distance(point, tri[3], tri[4], tri[5]),
+                    _triangle_distance(px, py, pz, x0, y0, h00, x1, y0, h10, x1, y1, h11),
+                    _triangle_distance(px, py, pz, x0, y0, h00, x1, y1, h11, x0, y1, h01),
                 )
     return best

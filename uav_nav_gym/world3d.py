@@ -62,6 +62,7 @@ from uav_nav_gym.geometry3d import Scene, clearance, make_scene, terrain_height
 __all__ = [
     "KINDS",
     "Forest3D",
+    "NotAvailableIn3DError",
     "Routes",
     "VoxelGrid",
     "column_route_exists",
@@ -69,6 +70,7 @@ __all__ = [
     "flight_bounds",
     "free_voxels",
     "generate_forest3d",
+    "hand_built_forest3d",
     "reachable",
 ]
 
@@ -86,6 +88,13 @@ _TILE = 8
 # How far beyond the needed clearance the route check asks for distances [m]: one
 # clearance decides up to this far up its column (1.0 m: fastest of 0.6, 1.0, 2.0).
 _STRIDE_REACH = 1.0
+
+
+class NotAvailableIn3DError(NotImplementedError, ValueError):
+    """Something of the 2D world that the 3D world does not have yet (the optimal path
+    d*, the privileged oracle, the evaluation suites, ``BatchedVecEnv``, rendering): a
+    ``NotImplementedError`` that is also a ``ValueError``, so callers catching either
+    see it."""
 
 
 class Routes(NamedTuple):
@@ -642,14 +651,9 @@ def _clear_of(shapes: np.ndarray, points: tuple[np.ndarray, ...], radius: float)
 
 
 def flight_bounds(config: Forest3DConfig) -> np.ndarray:
-    """(2, 3) the flight volume's low and high corners [m] (see :class:`Forest3DConfig`)."""
-    reach = config.start_offset + config.end_margin
-    return np.array(
-        [
-            [-reach, -config.width / 2, 0.0],
-            [config.length + reach, config.width / 2, config.ceiling],
-        ]
-    )
+    """(2, 3) the flight volume's low and high corners [m]
+    (:attr:`Forest3DConfig.flight_volume`)."""
+    return np.array(config.flight_volume, dtype=np.float64)
 
 
 def _draw(rng: np.random.Generator, config: Forest3DConfig, bounds: np.ndarray) -> dict:
@@ -738,4 +742,75 @@ def generate_forest3d(
         f"clutter={config.clutter}, min_gap={config.min_gap}, width={config.width}, "
         f"ceiling={config.ceiling}); lower density or clutter, raise min_gap or the "
         f"ceiling, widen the forest, or raise max_attempts."
+    )
+
+
+def hand_built_forest3d(
+    scene: Scene, start: np.ndarray, goal: np.ndarray, bounds: np.ndarray, vehicle_radius: float
+) -> Forest3D:
+    """A hand-built 3D scene checked and frozen into a :class:`Forest3D` (the env's reset
+    option ``scene``).
+
+    Its capsules are reported as ``trunks`` and its spheres as ``canopy`` (a hand-built
+    scene has no kinds; the scene itself holds the shapes as given), no other kind,
+    ``attempts`` 0 and ``routes`` None (no route is certified).
+
+    Args:
+        scene: the shapes and terrain (:func:`uav_nav_gym.geometry3d.make_scene`).
+        start, goal: (3,) world frame [m]: finite, inside ``bounds``, and at least
+            ``vehicle_radius`` from every surface of ``scene`` (a start closer would begin
+            in a collision, a goal closer could not be reached without one).
+        bounds: (2, 3) the flight volume's low and high corners [m].
+        vehicle_radius: [m].
+
+    Raises:
+        ValueError: naming what is wrong and what was expected.
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(
+            f"scene is a {type(scene).__name__}: expected a geometry3d.Scene, built with "
+            "uav_nav_gym.geometry3d.make_scene(capsules, spheres, heights, origin, cell)."
+        )
+    bounds = np.asarray(bounds, dtype=np.float64)
+    points = {}
+    for name, value in (("start", start), ("goal", goal)):
+        p = np.asarray(value, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(
+                f"{name} = {np.asarray(value).tolist()} (shape {p.shape}): expected three "
+                "finite coordinates [x, y, z] in metres."
+            )
+        if np.any(p < bounds[0]) or np.any(p > bounds[1]):
+            raise ValueError(
+                f"{name} = {p.tolist()} lies outside the flight volume "
+                f"{bounds[0].tolist()} .. {bounds[1].tolist()}: move it inside, or enlarge "
+                "the volume (Forest3DConfig.length, width, start_offset, end_margin, ceiling)."
+            )
+        # The height above the terrain bounds the distance to it, so the search stays
+        # local; off the terrain nothing is near (1 km keeps the search finite).
+        above = float(p[2] - terrain_height(p[0], p[1], scene)) if scene.cell_top.size else 1e3
+        gap = float(clearance(p, min(above, 1e3), scene))
+        if gap < vehicle_radius:
+            raise ValueError(
+                f"{name} = {p.tolist()} is {gap:.3f} m from the nearest surface of the "
+                f"scene: expected at least the vehicle radius {vehicle_radius} m; move it "
+                "away from the shapes and above the terrain."
+            )
+        points[name] = p
+    amplitude = float(np.ptp(scene.heights)) if scene.heights.size else 0.0
+    no_capsules, no_spheres = np.zeros((0, 7)), np.zeros((0, 4))
+    return Forest3D(
+        scene=scene,
+        start=_read_only(points["start"]),
+        goal=_read_only(points["goal"]),
+        bounds=_read_only(bounds),
+        trunks=_read_only(scene.capsules),
+        branches=_read_only(no_capsules),
+        limbs=_read_only(no_capsules),
+        logs=_read_only(no_capsules),
+        canopy=_read_only(scene.spheres),
+        bushes=_read_only(no_spheres),
+        terrain_amplitude=amplitude,
+        attempts=0,
+        routes=None,
     )

@@ -1,0 +1,279 @@
+"""One control step of the 3D world (``UAVForest3D-v0``), compiled: the same dynamics as
+:mod:`uav_nav_gym.simulation`, the collision geometry of :mod:`uav_nav_gym.geometry3d`.
+
+The env calls :func:`advance3d` and :func:`observe3d` once per step each, as it calls
+:func:`~uav_nav_gym.simulation.advance` and :func:`~uav_nav_gym.simulation.observe` in the
+2D world; they take the vehicle, the lidar and the bounds flat, for the same reason
+(``uav_nav_gym.simulation``'s docstring), and the scene as one
+:class:`~uav_nav_gym.geometry3d.Scene`.
+
+**Clearance along the path.** As in the 2D world the path flown in a step is the polyline
+through the positions at the start of the period and after each RK4 substep; the clearance
+(:func:`uav_nav_gym.geometry3d.clearance`: the exact distance from the vehicle's centre to
+the nearest capsule, sphere or terrain surface, negative inside a shape or below the
+terrain) is taken at every substep position and, between two, at points at most
+``spacing`` apart. Shapes that cannot come nearest anywhere on the path are left out
+before the samples are taken, without changing the result: clearance is 1-Lipschitz, so
+on a path of length L it stays within L of its value at the start, and a shape whose
+bounding sphere lies farther than that value plus 2 L from the start cannot be the
+nearest surface at any sample.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from uav_nav_gym.dynamics import DynamicsParameters, integrate, rotation_matrix
+from uav_nav_gym.geometry3d import Scene, clearance, terrain_height
+from uav_nav_gym.lidar3d import Beams, scan3d_into
+from uav_nav_gym.simulation import (
+    ObservationBounds,
+    _empty_observation,
+    _own_state_into,
+)
+
+__all__ = ["FAR", "advance3d", "observe3d", "path_clearance3d", "start_clearance"]
+
+FAR = 1.0e3
+"""Clearances are reported up to this distance [m] (only a vehicle far off the terrain's
+grid, outside the flight volume, is this far from every surface)."""
+
+
+@numba.njit(cache=True)
+def _capsule_distance(capsules: np.ndarray, k: int, px: float, py: float, pz: float) -> float:
+    """Distance from (px, py, pz) to capsule row ``k``'s surface [m] (negative inside)."""
+    ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
+    bx, by, bz = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
+    qx, qy, qz = px - ax, py - ay, pz - az
+    ll = bx * bx + by * by + bz * bz
+    t = 0.0 if ll <= 0.0 else min(max((qx * bx + qy * by + qz * bz) / ll, 0.0), 1.0)
+    dx, dy, dz = qx - t * bx, qy - t * by, qz - t * bz
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - capsules[k, 6]
+
+
+@numba.njit(cache=True)
+def _near_scene(scene: Scene, point: np.ndarray, reach: float) -> Scene:
+    """The scene with only the shapes whose bounding sphere comes within ``reach`` [m] of
+    ``point`` (3,), and all of its terrain."""
+    bounds = scene.bounds
+    n_caps = scene.capsules.shape[0]
+    keep = np.empty(bounds.shape[0], dtype=np.bool_)
+    caps = 0
+    for k in range(bounds.shape[0]):
+        gap = (
+            math.sqrt(
+                (bounds[k, 0] - point[0]) ** 2
+                + (bounds[k, 1] - point[1]) ** 2
+                + (bounds[k, 2] - point[2]) ** 2
+            )
+            - bounds[k, 3]
+        )
+        keep[k] = gap <= reach
+        if keep[k] and k < n_caps:
+            caps += 1
+    total = 0
+    for k in range(bounds.shape[0]):
+        if keep[k]:
+            total += 1
+    capsules = np.empty((caps, 7))
+    spheres = np.empty((total - caps, 4))
+    near_bounds = np.empty((total, 4))
+    c = 0
+    s = 0
+    for k in range(bounds.shape[0]):
+        if not keep[k]:
+            continue
+        if k < n_caps:
+            capsules[c] = scene.capsules[k]
+            near_bounds[c] = bounds[k]
+            c += 1
+        else:
+            spheres[s] = scene.spheres[k - n_caps]
+            s += 1
+    for m in range(s):
+        near_bounds[caps + m] = spheres[m]
+    return Scene(
+        capsules,
+        spheres,
+        near_bounds,
+        scene.heights,
+        scene.cell_top,
+        scene.terrain_span,
+        scene.origin,
+        scene.cell,
+    )
+
+
+@numba.njit(cache=True)
+def _upper_clearance(scene: Scene, point: np.ndarray) -> float:
+    """An upper bound of the clearance at ``point`` [m]: the height above the terrain
+    under it (its distance to the terrain is at most that; the height itself when below)
+    and the exact distance to every shape whose bounding sphere could beat it; ``FAR``
+    when nothing is nearer."""
+    best = FAR
+    if scene.cell_top.shape[0] > 0:
+        under = terrain_height(point[0], point[1], scene)
+        if under > -math.inf:
+            best = min(best, point[2] - under)
+    bounds = scene.bounds
+    n_caps = scene.capsules.shape[0]
+    for k in range(bounds.shape[0]):
+        gap = (
+            math.sqrt(
+                (bounds[k, 0] - point[0]) ** 2
+                + (bounds[k, 1] - point[1]) ** 2
+                + (bounds[k, 2] - point[2]) ** 2
+            )
+            - bounds[k, 3]
+        )
+        if gap >= best:
+            continue
+        if k < n_caps:
+            d = _capsule_distance(scene.capsules, k, point[0], point[1], point[2])
+        else:
+            d = gap  # a sphere is its own bounding sphere
+        best = min(best, d)
+    return best
+
+
+@numba.njit(cache=True)
+def path_clearance3d(scene: Scene, path: np.ndarray, spacing: float) -> tuple[float, float]:
+    """The clearance [m] at the path's end and the least one along the polyline through
+    ``path`` (K, 3) [m], sampled at every vertex and, between two, at points at most
+    ``spacing`` [m] apart (the module docstring says which shapes are left out, and why
+    that changes nothing); each value is :func:`uav_nav_gym.geometry3d.clearance`, exact
+    up to :data:`FAR`."""
+    length = 0.0
+    for k in range(path.shape[0] - 1):
+        length += math.sqrt(
+            (path[k + 1, 0] - path[k, 0]) ** 2
+            + (path[k + 1, 1] - path[k, 1]) ** 2
+            + (path[k + 1, 2] - path[k, 2]) ** 2
+        )
+    start = path[0]
+    upper = _upper_clearance(scene, start)
+    # Anywhere on the path the clearance is at most upper + length (1-Lipschitz); the
+    # margins cover rounding.
+    reach = min(upper + length + 1e-9, FAR)
+    near = _near_scene(scene, start, upper + 2.0 * length + 1e-9)
+    best = clearance(start, reach, near)
+    end = best
+    point = np.empty(3)
+    for k in range(path.shape[0] - 1):
+        segment = math.sqrt(
+            (path[k + 1, 0] - path[k, 0]) ** 2
+            + (path[k + 1, 1] - path[k, 1]) ** 2
+            + (path[k + 1, 2] - path[k, 2]) ** 2
+        )
+        samples = max(1, math.ceil(segment / spacing))
+        for j in range(1, samples + 1):
+            fraction = j / samples
+            for i in range(3):
+                point[i] = path[k, i] + (path[k + 1, i] - path[k, i]) * fraction
+            end = clearance(point, reach, near)
+            if end < best:
+                best = end
+    return end, best
+
+
+@numba.njit(cache=True)
+def advance3d(
+    state: np.ndarray,
+    commands: np.ndarray,
+    wind: np.ndarray,
+    gravity: float,
+    drag: np.ndarray,
+    attitude_time_constant: float,
+    dt: float,
+    scene: Scene,
+    spacing: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray]:
+    """:func:`uav_nav_gym.simulation.advance` in the 3D world: the same RK4 integration
+    (:func:`uav_nav_gym.dynamics.integrate`), then the clearance along the path flown
+    against ``scene`` (:func:`path_clearance3d`) and its lowest and highest coordinates.
+
+    Args:
+        state, commands, wind, gravity, drag, attitude_time_constant, dt: as
+            :func:`~uav_nav_gym.simulation.advance`.
+        scene: the 3D forest's shapes and terrain; spacing: the clearance samples'
+            spacing [m].
+
+    Returns:
+        The fields of :class:`~uav_nav_gym.simulation.AdvanceResult` in order, as a plain
+        tuple; its clearances are to the nearest surface of ``scene`` (terrain included).
+    """
+    dynamics = DynamicsParameters(gravity, drag, attitude_time_constant)
+    acceleration = np.empty(3)
+    rotor_acceleration = np.empty(3)
+    substeps = commands.shape[0]
+    path = np.empty((substeps + 1, 3))
+    current = integrate(state, commands, wind, dynamics, dt, acceleration, rotor_acceleration, path)
+    low = path[0].copy()
+    high = path[0].copy()
+    for k in range(1, substeps + 1):
+        for i in range(3):
+            low[i] = min(low[i], path[k, i])
+            high[i] = max(high[i], path[k, i])
+    end, swept = path_clearance3d(scene, path, spacing)
+    return current, acceleration, rotor_acceleration, end, swept, low, high
+
+
+@numba.njit(cache=True)
+def start_clearance(scene: Scene, point: np.ndarray) -> float:
+    """The clearance at ``point`` (3,) [m], as :func:`path_clearance3d` measures it."""
+    upper = _upper_clearance(scene, point)
+    return clearance(point, min(upper + 1e-9, FAR), _near_scene(scene, point, upper + 1e-9))
+
+
+@numba.njit(cache=True)
+def observe3d(
+    state: np.ndarray,
+    scene: Scene,
+    body_directions: np.ndarray,
+    elevations: np.ndarray,
+    bins: int,
+    max_range: float,
+    position_low: np.ndarray,
+    position_high: np.ndarray,
+    velocity_bound: float,
+    sensed_range: float,
+    dead: np.ndarray,
+    clutter: np.ndarray,
+    clutter_low: float,
+    clutter_high: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The observation arrays of ``state`` (9,) in the 3D world, in one compiled call.
+
+    Args:
+        body_directions, elevations, bins, max_range: the fields of
+            :class:`~uav_nav_gym.lidar3d.Beams`; position_low, position_high,
+            velocity_bound: those of :class:`~uav_nav_gym.simulation.ObservationBounds`;
+            sensed_range, dead, clutter, clutter_low, clutter_high: the episode's lidar
+            faults as :func:`~uav_nav_gym.lidar3d.scan3d_into` takes them (without
+            faults: ``max_range``, all False, empty).
+
+    Returns:
+        The fields of :class:`~uav_nav_gym.simulation.ObservationBuffers`, in order.
+    """
+    beams = Beams(body_directions, elevations, bins, max_range)
+    bounds = ObservationBounds(position_low, position_high, velocity_bound)
+    out = _empty_observation(body_directions.shape[0])
+    scan3d_into(
+        state[0:3],
+        rotation_matrix(state[6], state[7], state[8]),
+        scene,
+        beams,
+        sensed_range,
+        dead,
+        clutter,
+        clutter_low,
+        clutter_high,
+        out.ranges,
+        out.points,
+        out.hits,
+    )
+    _own_state_into(state, bounds, out)
+    return out.points, out.hits, out.ranges, out.position, out.velocity, out.quaternion
