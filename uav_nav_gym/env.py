@@ -466,17 +466,14 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'.")
             return None
-        if self.config.forest3d is not None:
-            raise world3d.NotAvailableIn3DError(
-                "render() draws the 2D world's top view (trunks as discs) and is not yet "
-                "available for the 3D world (UAVForest3D-v0); env.unwrapped.forest3d holds "
-                "the shapes and terrain to plot them yourself."
-            )
         if self._renderer is None:
             from uav_nav_gym.render import FrameRenderer
 
             self._renderer = FrameRenderer(self.config)
-        return self._renderer.frame(self.forest, np.asarray(self._trajectory), self._last_obs)
+        forest = self._forest if self._forest3d is None else self._forest3d
+        if forest is None:
+            raise RuntimeError("call reset() before render().")
+        return self._renderer.frame(forest, np.asarray(self._trajectory), self._last_obs)
 
     @property
     def target_speed(self) -> float:

@@ -13,6 +13,12 @@ grey = no return.
 Top view: world x to the right, y up, 1 m grid lines (darker every 5 m), trunks taller
 than the ceiling dark green (they cannot be flown over), lower ones light green.
 
+The 3D world (a :class:`~uav_nav_gym.world3d.Forest3D`) is drawn from above in the same
+frame: the terrain in shades of sand (darker is higher; white at its lowest point), then
+fallen logs (brown), bushes (light green), trunks (dark green), branches and hanging
+limbs (olive) and the canopy (green, half transparent) as their footprints seen from
+above; the lidar range image under it is the same.
+
 :func:`draw_forest` (matplotlib, imported lazily) stays for figures.
 """
 
@@ -31,6 +37,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from uav_nav_gym.world import Forest
+    from uav_nav_gym.world3d import Forest3D
 
 __all__ = ["FrameRenderer", "draw_forest", "nearness_colours", "top_down_frame"]
 
@@ -47,6 +54,11 @@ TRAJECTORY = START
 RETURNS = np.array([255, 127, 14], dtype=np.uint8)  # tab:orange
 RANGE_CIRCLE = np.array([250, 210, 170], dtype=np.uint8)
 NO_RETURN = np.array([225, 225, 225], dtype=np.uint8)
+LOG = np.array([0x8B, 0x5A, 0x2B], dtype=np.uint8)
+BUSH = LOW_TREE
+BRANCH = np.array([0x6B, 0x8E, 0x23], dtype=np.uint8)
+CANOPY = np.array([0x3C, 0x9A, 0x3C], dtype=np.uint8)
+SAND_HIGH = np.array([0xC8, 0xB0, 0x82], dtype=np.float64)  # the terrain's highest point
 # Viridis at 0, 1/4, 1/2, 3/4, 1: far (dark violet) -> near (yellow).
 _VIRIDIS = np.array(
     [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=np.float64
@@ -109,12 +121,16 @@ class FrameRenderer:
 
     # ------------------------------------------------------------------ drawing
     def frame(
-        self, forest: Forest, trajectory: np.ndarray, obs: dict[str, np.ndarray] | None
+        self,
+        forest: Forest | Forest3D,
+        trajectory: np.ndarray,
+        obs: dict[str, np.ndarray] | None,
     ) -> np.ndarray:
         """A new (H, W, 3) uint8 frame.
 
         Args:
-            forest: the episode's forest (ground truth: the renderer is measurement side).
+            forest: the episode's forest, 2D or 3D (ground truth: the renderer is
+                measurement side).
             trajectory: (T, 3) positions flown so far, world frame [m] (may be empty).
             obs: the latest observation (lidar returns, attitude, position), or None.
         """
@@ -133,11 +149,14 @@ class FrameRenderer:
             _disc(image, self.to_pixels(trajectory[-1, :2])[0], 4.0, TRAJECTORY)
         return image
 
-    def _draw_background(self, forest: Forest) -> np.ndarray:
+    def _draw_background(self, forest: Forest | Forest3D) -> np.ndarray:
         image = np.empty(self.shape, dtype=np.uint8)
         image[:] = WHITE
         low, high = self.config.flight_volume
         top = image[: self.top_height]
+        three_d = hasattr(forest, "scene")
+        if three_d:
+            self._draw_terrain(image, forest)
         for metres in range(math.ceil(low[0]), math.floor(high[0]) + 1):
             col = round(self.to_pixels(np.array([metres, 0.0]))[0, 1])
             top[PAD : self.top_height - PAD, col] = GRID_MAJOR if metres % 5 == 0 else GRID
@@ -149,7 +168,11 @@ class FrameRenderer:
         )
         closed = self.to_pixels(np.vstack([corners, corners[:1]]))
         _polyline(image, closed, VOLUME, width=1, dash=(8, 5))
-        for x, y, radius, height in np.asarray(forest.trees, dtype=np.float64).reshape(-1, 4):
+        if three_d:
+            self._draw_shapes3d(image, forest)
+        for x, y, radius, height in (
+            np.empty((0, 4)) if three_d else np.asarray(forest.trees, dtype=np.float64)
+        ).reshape(-1, 4):
             centre = self.to_pixels(np.array([x, y]))[0]
             fill = TALL_TREE if height >= self.config.ceiling else LOW_TREE
             _disc(image, centre, radius * self.scale, TREE_EDGE)
@@ -162,6 +185,50 @@ class FrameRenderer:
         if self.lidar_view:
             self._draw_strip_frame(image)
         return image
+
+    def _draw_terrain(self, image: np.ndarray, forest: Forest3D) -> None:
+        """The heightfield under the top view: each pixel the height of the vertex nearest
+        its centre, white at the lowest point to sand at the highest."""
+        scene = forest.scene
+        if not scene.heights.size:
+            return
+        rows = np.arange(PAD, self.top_height - PAD)
+        cols = np.arange(PAD, self.shape[1] - PAD)
+        x = self._x0 + (cols + 0.5 - PAD) / self.scale
+        y = self._y1 - (rows + 0.5 - PAD) / self.scale
+        i = np.clip(
+            np.rint((x - scene.origin[0]) / scene.cell).astype(int), 0, scene.heights.shape[0] - 1
+        )
+        j = np.clip(
+            np.rint((y - scene.origin[1]) / scene.cell).astype(int), 0, scene.heights.shape[1] - 1
+        )
+        heights = scene.heights[i[None, :], j[:, None]]
+        spread = float(np.ptp(scene.heights))
+        level = (heights - scene.heights.min()) / spread if spread > 0 else np.zeros_like(heights)
+        shade = WHITE.astype(np.float64) * (1 - level[..., None]) + SAND_HIGH * level[..., None]
+        image[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1] = np.rint(shade).astype(np.uint8)
+
+    def _draw_shapes3d(self, image: np.ndarray, forest: Forest3D) -> None:
+        """Every shape's footprint from above, the low ones first."""
+        for kind, colour in (("logs", LOG), ("bushes", BUSH), ("trunks", TALL_TREE)):
+            self._footprints(image, getattr(forest, kind), colour)
+        for kind in ("branches", "limbs"):
+            self._footprints(image, getattr(forest, kind), BRANCH)
+        self._footprints(image, forest.canopy, CANOPY, alpha=0.5)
+
+    def _footprints(
+        self, image: np.ndarray, shapes: np.ndarray, colour: np.ndarray, alpha: float = 1.0
+    ) -> None:
+        """Capsule rows (N, 7) as discs along their axis' ground track, at most half a
+        radius apart; sphere rows (N, 4) as discs."""
+        for row in np.asarray(shapes, dtype=np.float64):
+            if row.shape[0] == 4:
+                _disc(image, self.to_pixels(row[:2])[0], row[3] * self.scale, colour, alpha)
+                continue
+            a, b, radius = row[:2], row[3:5], row[6]
+            steps = max(1, math.ceil(np.linalg.norm(b - a) / max(radius / 2, 1e-3)))
+            for f in np.linspace(0.0, 1.0, steps + 1):
+                _disc(image, self.to_pixels(a + f * (b - a))[0], radius * self.scale, colour)
 
     def _strip_origin(self) -> tuple[int, int]:
         width = self._cell * self.config.lidar.azimuth_bins
@@ -206,7 +273,7 @@ class FrameRenderer:
 
 
 def top_down_frame(
-    forest: Forest,
+    forest: Forest | Forest3D,
     trajectory: np.ndarray,
     obs: dict[str, np.ndarray] | None,
     config: EnvConfig,

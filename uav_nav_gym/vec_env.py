@@ -45,6 +45,7 @@ from uav_nav_gym import dynamics, rewards, sensors, simulation
 from uav_nav_gym.actions import actions_to_commands
 from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.env import COLLISION_SAMPLE_SPACING, VELOCITY_BOUND, UAVForestEnv
+from uav_nav_gym.world3d import NotAvailableIn3DError
 
 # Config fields that must agree across the batch (one compiled call shares them); the
 # forest may differ, e.g. a density curriculum per env.
@@ -109,6 +110,12 @@ class BatchedVecEnv(DummyVecEnv):
                 raise ValueError(
                     f"env {index} is a {type(base).__name__}: BatchedVecEnv steps only "
                     "UAVForest-v0 envs; use DummyVecEnv for other envs."
+                )
+            if base.config.forest3d is not None:
+                raise NotAvailableIn3DError(
+                    f"env {index} flies the 3D world (UAVForest3D-v0): BatchedVecEnv steps "
+                    "the 2D world's trunks only and is not yet available for the 3D world; "
+                    "use stable-baselines3's DummyVecEnv or SubprocVecEnv."
                 )
             self._bases.append(base)
         config = self._bases[0].config
