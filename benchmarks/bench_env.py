@@ -22,6 +22,13 @@ call), on the same seeds and gentle actions, the two taking turns in blocks.
 The robustness table steps one default-preset env with gusts and every lidar fault on
 against the nominal one, interleaved (target: >= 90% of nominal).
 
+The 3D table steps ``UAVForest3D-v0`` (the ``forest3d`` preset: a 3D forest and a 2,880-beam
+lidar at 5 m) beside ``UAVForest-v0`` (``default``) under the gentle workload, the two
+taking turns in rounds (``--world3d-rounds`` of ``--world3d-steps`` each), step calls
+only (a reset draws a new forest, which the 3D world certifies a route for: timed apart,
+per reset); it prints the steps/s of each and their ratio (the issue's target: the 3D env
+at >= 50% of the 2D one).
+
 Run: .venv/bin/python benchmarks/bench_env.py
 """
 
@@ -38,7 +45,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 import uav_nav_gym  # noqa: F401
 from uav_nav_gym.config import EnvConfig, SensorFaultConfig, WindConfig
 from uav_nav_gym.config import preset as env_preset
-from uav_nav_gym.env import UAVForestEnv
+from uav_nav_gym.env import UAVForestEnv, make_forest3d
 from uav_nav_gym.vec_env import BatchedVecEnv
 
 STEPS = 20_000
@@ -159,7 +166,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--vector-steps", type=int, default=VECTOR_STEPS)
     parser.add_argument("--vector-envs", type=int, default=VECTOR_ENVS)
     parser.add_argument("--presets", nargs="+", default=["sparse", "default", "dense"])
+    parser.add_argument("--world3d-steps", type=int, default=WORLD3D_STEPS)
+    parser.add_argument("--world3d-rounds", type=int, default=WORLD3D_ROUNDS)
+    parser.add_argument(
+        "--only-world3d", action="store_true", help="print the 3D table alone (fast)"
+    )
     args = parser.parse_args(argv)
+    if args.only_world3d:
+        _print_world3d_workload(args.world3d_steps, args.world3d_rounds)
+        return
     print(
         f"{'preset':<8} {'workload':<8} {'raw env steps/s':>16} {'raw steps/CPU-s':>16} "
         f"{'gym.make steps/s':>17} {'episodes':>9} {'mean length':>12}"
@@ -203,6 +218,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     print()
     _print_robust_workload()
+    print()
+    _print_world3d_workload(args.world3d_steps, args.world3d_rounds)
 
 
 # --- robustness workload: wind (mean + OU gusts) and sensor faults against nominal ---
@@ -267,6 +284,47 @@ def _print_robust_workload() -> None:
     print(
         f"(medians over {ROBUST_ROUNDS} interleaved rounds of {per_round:,} steps of the "
         "per-round ratio; step calls only; target >= 90%)"
+    )
+
+
+# --- the 3D world against the 2D one ---
+WORLD3D_ROUNDS = 5
+WORLD3D_STEPS = 1_000
+
+
+def _print_world3d_workload(steps: int, rounds: int) -> None:
+    envs = {"UAVForest-v0": UAVForestEnv(preset="default"), "UAVForest3D-v0": make_forest3d()}
+    rng = np.random.default_rng(0)
+    actions = (rng.uniform(-1, 1, (steps, 4)) * GENTLE_SCALE).astype(np.float32)
+    rates: dict[str, list[float]] = {name: [] for name in envs}
+    resets = dict.fromkeys(envs, 0)
+    reset_time = dict.fromkeys(envs, 0.0)
+    for name, env in envs.items():
+        env.reset(seed=0)
+        _step_throughput(env, actions[:200])  # warm-up (JIT compilation, caches)
+        started = time.perf_counter()
+        for seed in range(3):
+            env.reset(seed=seed)
+        reset_time[name] = (time.perf_counter() - started) / 3
+        env.reset(seed=0)
+    for _ in range(rounds):  # interleaved, so both see the same machine load
+        for name, env in envs.items():
+            rate, count = _step_throughput(env, actions)
+            rates[name].append(rate)
+            resets[name] += count
+    flat = np.array(rates["UAVForest-v0"])
+    print(
+        f"{'env':<16} {'env.step steps/s':>17} {'/ UAVForest-v0':>15} {'resets':>7} {'ms/reset':>9}"
+    )
+    for name in envs:
+        ratio = np.median(np.array(rates[name]) / flat)
+        print(
+            f"{name:<16} {np.median(rates[name]):>17,.0f} {ratio:>15.1%} {resets[name]:>7} "
+            f"{1e3 * reset_time[name]:>9,.1f}"
+        )
+    print(
+        f"(medians over {rounds} interleaved rounds of {steps:,} gentle steps of the per-round "
+        "ratio; step calls only, resets timed apart (mean of seeds 0-2); target >= 50%)"
     )
 
 

@@ -132,9 +132,14 @@ def test_bench_env_reports_both_workloads(capsys) -> None:
         "2",
         "--presets",
         "sparse",
+        "--world3d-steps",
+        "50",
+        "--world3d-rounds",
+        "1",
     )
     lines = out.splitlines()
     assert lines[1].split()[:2] == ["sparse", "gentle"]
+    assert "UAVForest3D-v0" in out and "target >= 50%" in out
     assert lines[2].split()[:2] == ["sparse", "sample"]
     # action_space.sample() flies into something within 300 steps, repeatedly.
     assert int(lines[2].split()[-2]) >= 2  # episodes, then their mean length

@@ -7,6 +7,9 @@ through a spinning 3D lidar and its own state, and is commanded with attitude an
 collective thrust. The env only orchestrates: the forest (:mod:`uav_nav_gym.world`),
 dynamics (:mod:`uav_nav_gym.dynamics`), lidar (:mod:`uav_nav_gym.sensors`) and reward
 terms (:mod:`uav_nav_gym.rewards`) are pure functions over frozen data.
+``UAVForest3D-v0`` is the same class in the 3D world (``EnvConfig.forest3d``; its own
+section below): leaning trunks, branches, canopy and terrain, and a lidar with a wider
+vertical field.
 
 ## Action Space
 ``Box(-1, 1, (4,), float32)`` = [collective thrust, roll, pitch, yaw rate]; 0 is hover
@@ -15,7 +18,8 @@ Out-of-range actions are clipped; a wrong shape or a NaN/inf raises ``ValueError
 leaves the state unchanged.
 
 ## Observation Space
-A ``Dict`` of float32 ``Box``es (N = lidar channels x azimuth bins, 1,440 by default):
+A ``Dict`` of float32 ``Box``es (N = lidar channels x azimuth bins: 1,440 by default,
+2,880 in ``UAVForest3D-v0``; the same keys in both worlds):
 
 | key | shape | frame, unit |
 |---|---|---|
@@ -27,7 +31,8 @@ A ``Dict`` of float32 ``Box``es (N = lidar channels x azimuth bins, 1,440 by def
 | ``goal`` | (3,) | world [m] |
 | ``target_speed`` | (1,) | the commanded cruise speed of this episode [m/s], in (0, 5] |
 
-World frame: x along the course (start -> goal roughly +x), y left, z up, ground z = 0.
+World frame: x along the course (start -> goal roughly +x), y left, z up, ground z = 0
+(in the 3D world z = 0 is the terrain's lowest point).
 
 ## Rewards
 The sum of the named terms of :mod:`uav_nav_gym.rewards` (progress, success, collision,
@@ -52,13 +57,18 @@ ground, ceiling and volume are checked along the path flown in the step, not onl
 end: at every physics substep, and for trunks also between substeps at points at most
 5 cm apart, so nothing tunnels through a thin trunk or dips through the ground unseen.
 
+In the 3D world the trunk check is the check against every surface of the scene
+(capsules, spheres and the terrain, :func:`uav_nav_gym.geometry3d.clearance`), at the
+same samples; touching the terrain is a collision, and so is dipping below z = radius.
+
 ## Info
 Ground truth, for measurement only; the same keys at reset and step: ``time``,
 ``position``, ``velocity``, ``acceleration``, ``rotor_acceleration``, ``euler``,
 ``attitude``, ``thrust`` (the rotors' true thrust for the step's action [N]), ``wind``,
-``clearance`` (centre to nearest trunk surface at the end of
-the step [m]), ``min_clearance_step`` (the least of it along the step's path, sampled as
-the collision check samples it; at reset the start's clearance), ``goal_distance``,
+``clearance`` (centre to nearest trunk surface at the end of the step [m]; in the 3D
+world to the nearest surface, the terrain included, negative inside a shape or below the
+terrain), ``min_clearance_step`` (the least of it along the step's path, sampled as the
+collision check samples it; at reset the start's clearance), ``goal_distance``,
 ``collision``, ``out_of_bounds``, ``is_success``, ``reward_<term>``.
 
 ## Robustness options
@@ -88,10 +98,36 @@ distribution (each option in half the episodes, severities from none up to at le
   (:attr:`UAVForestEnv.true_vehicle`); ``vehicle_spec`` reports the nominal values, which
   is what a pilot believes.
 
+## The 3D world: UAVForest3D-v0
+``gym.make("UAVForest3D-v0")`` (:func:`make_forest3d`: the preset ``forest3d``, or a
+``config`` whose ``forest3d`` is set) flies this class in the 3D world. At every reset
+:func:`uav_nav_gym.world3d.generate_forest3d` draws, from ``np_random``, a forest of
+:class:`~uav_nav_gym.config.Forest3DConfig`: capsule trunks leaning 0-15 degrees,
+branches, hanging limbs, canopy spheres, bushes, fallen logs and an fBm heightfield
+terrain, with a route at the vehicle radius plus 5 cm certified in 3D (so the same seed
+gives the same forest, flight and metrics; a reset costs a forest and its route check,
+about 0.1 s). Start and goal lie 1.5 m above the terrain under them; the flight volume is
+the forest's (x from -4 to 34 m, y +-6 m, z 0 to 5 m by default; ``vehicle_spec`` has
+it). The lidar (``LIDAR_3D``) has 32 channels over +-30 degrees, 90 azimuth bins (4
+degrees, as the 2D world's) and 5 m range, 2,880 beams, ranged exactly on the capsules,
+spheres and terrain (:mod:`uav_nav_gym.lidar3d`, bit-identical to
+:func:`uav_nav_gym.geometry3d.cast`). Dynamics, actions, rewards, info keys and the
+robustness options are the 2D world's; ``env.unwrapped.forest3d`` is the ground-truth
+forest (measurement side). ``reset(options={"scene": Scene, "start": (3,), "goal":
+(3,)})`` flies a hand-built :class:`~uav_nav_gym.geometry3d.Scene`.
+
+Not yet available in the 3D world (each raises
+:class:`~uav_nav_gym.world3d.NotAvailableIn3DError`, a ``NotImplementedError`` and a
+``ValueError``, saying so): ``env.forest`` (the 2D forest: what reads it, the optimal
+path d*, SPL and time score, the privileged oracle and the evaluation suites, has no 3D
+counterpart yet) and :class:`~uav_nav_gym.vec_env.BatchedVecEnv`. No pilot plans in 3D
+yet, and there is no 3D suite. ``render()`` draws the 3D world from above.
+
 ## Arguments
 ``gym.make("UAVForest-v0", preset="default" | "sparse" | "dense" | "paper",
 config=EnvConfig(...), render_mode=None | "rgb_array")``; give a preset or a config, not
-both. ``render()`` returns a (H, W, 3) uint8 frame: the top view (forest, trajectory,
+both (``gym.make("UAVForest3D-v0", ...)``: the section above). ``render()`` returns a
+(H, W, 3) uint8 frame: the top view (forest, trajectory,
 vehicle, lidar returns) over the lidar range image (:mod:`uav_nav_gym.render`).
 ``reset(seed=..., options={"trees": (N, 4) [x, y, radius, height], "start": (3,),
 "goal": (3,)})`` flies a hand-built scene; a missing start/goal comes from the seeded
@@ -123,6 +159,11 @@ forest; any other key raises ``ValueError``.
   off (weight 0) by default, reported as ``info["reward_action_rate"]``. Defaults
   unchanged: with fixed severities and probability 1 nothing new is drawn, and every
   episode's observations, rewards and dynamics are bit-identical to before.
+- v0 (issue 25): ``UAVForest3D-v0`` registered beside it, the same class in the 3D world
+  (``EnvConfig.forest3d``, preset ``forest3d``; the section above); reset option
+  ``scene`` for it. ``UAVForest-v0`` is unchanged: its observations, rewards and
+  dynamics are bit-identical to before (``tests/test_env3d.py`` compares digests of
+  seeded episodes recorded before the change).
 """
 
 from __future__ import annotations
