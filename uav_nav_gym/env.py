@@ -713,18 +713,11 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return simulation3d.observe3d(
             state,
             self._forest3d.scene,
-            beams.body_directions,
-            beams.elevations,
-            beams.bins,
-            beams.max_range,
+            beams,
             self._obs_low,
             self._obs_high,
             VELOCITY_BOUND,
-            float(sensed),
-            dead,
-            clutter,
-            float(low),
-            float(high),
+            (float(sensed), dead, clutter, float(low), float(high)),
         )
 
     def _info(

@@ -37,7 +37,16 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["Scene", "cast", "clearance", "make_scene", "terrain_height"]
+__all__ = [
+    "Scene",
+    "cast",
+    "clearance",
+    "make_scene",
+    "ray_shape",
+    "ray_terrain",
+    "terrain_height",
+    "terrain_of",
+]
 
 # A ray starting within this distance of a surface, or inside a shape, ranges 0 [m].
 _INSIDE = 0.0
@@ -122,9 +131,11 @@ def _rows(array: np.ndarray | None, width: int, name: str) -> np.ndarray:
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_sphere(ox, oy, oz, dx, dy, dz, cx, cy, cz, r):
-    """First t >= 0 at which the ray o + t d (|d| = 1) enters the ball (c, r); 0 if o is
-    inside it; inf if it never does. Scalars in, so no call makes an array view."""
+def _ray_sphere(ray, cx, cy, cz, r):
+    """First t >= 0 at which the ray o + t d (|d| = 1; ``ray`` = (ox, oy, oz, dx, dy, dz))
+    enters the ball (c, r); 0 if o is inside it; inf if it never does. Scalars in, so no
+    call makes an array view."""
+    ox, oy, oz, dx, dy, dz = ray
     px, py, pz = ox - cx, oy - cy, oz - cz
     cc = px * px + py * py + pz * pz - r * r
     if cc <= 0.0:
@@ -137,7 +148,7 @@ def _ray_sphere(ox, oy, oz, dx, dy, dz, cx, cy, cz, r):
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_capsule(ox, oy, oz, dx, dy, dz, capsules, k):
+def _ray_capsule(ray, capsules, k):
     """First t >= 0 at which the ray o + t d (|d| = 1) enters capsule row ``k``.
 
     The capsule is the union of its two end balls and the finite cylinder between them,
@@ -147,10 +158,8 @@ def _ray_capsule(ox, oy, oz, dx, dy, dz, capsules, k):
     ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
     ex, ey, ez = capsules[k, 3], capsules[k, 4], capsules[k, 5]
     r = capsules[k, 6]
-    best = min(
-        _ray_sphere(ox, oy, oz, dx, dy, dz, ax, ay, az, r),
-        _ray_sphere(ox, oy, oz, dx, dy, dz, ex, ey, ez, r),
-    )
+    ox, oy, oz, dx, dy, dz = ray
+    best = min(_ray_sphere(ray, ax, ay, az, r), _ray_sphere(ray, ex, ey, ez, r))
     if best == _INSIDE:
         return best
     bax, bay, baz = ex - ax, ey - ay, ez - az
@@ -179,9 +188,13 @@ def _ray_capsule(ox, oy, oz, dx, dy, dz, capsules, k):
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_triangle(ox, oy, oz, dx, dy, dz, px, py, pz, qx, qy, qz, sx, sy, sz, t_max):
-    """Moller-Trumbore: the t in [0, t_max] where the ray hits triangle p, q, s; inf if
-    none (both faces count)."""
+def _ray_triangle(ray, p, q, s, t_max):
+    """Moller-Trumbore: the t in [0, t_max] where the ray hits triangle p, q, s (each an
+    (x, y, z) tuple); inf if none (both faces count)."""
+    ox, oy, oz, dx, dy, dz = ray
+    px, py, pz = p
+    qx, qy, qz = q
+    sx, sy, sz = s
     e1x, e1y, e1z = qx - px, qy - py, qz - pz
     e2x, e2y, e2z = sx - px, sy - py, sz - pz
     hx = dy * e2z - dz * e2y
@@ -208,17 +221,18 @@ def _ray_triangle(ox, oy, oz, dx, dy, dz, px, py, pz, qx, qy, qz, sx, sy, sz, t_
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_cell(ox, oy, oz, dx, dy, dz, t_max, h, x_lo, y_lo, cell, i, j):
+def _ray_cell(ray, t_max, h, corner, cell, i, j):
     """The first hit in [0, t_max] on cell (i, j)'s two triangles (heights ``h``, vertex
     (0, 0) at (x_lo, y_lo)), split along the diagonal from vertex (i, j) to (i + 1, j + 1);
     inf if none."""
+    x_lo, y_lo = corner
     x0 = x_lo + i * cell
     y0 = y_lo + j * cell
     x1, y1 = x0 + cell, y0 + cell
     h00, h10, h11, h01 = h[i, j], h[i + 1, j], h[i + 1, j + 1], h[i, j + 1]
     return min(
-        _ray_triangle(ox, oy, oz, dx, dy, dz, x0, y0, h00, x1, y0, h10, x1, y1, h11, t_max),
-        _ray_triangle(ox, oy, oz, dx, dy, dz, x0, y0, h00, x1, y1, h11, x0, y1, h01, t_max),
+        _ray_triangle(ray, (x0, y0, h00), (x1, y0, h10), (x1, y1, h11), t_max),
+        _ray_triangle(ray, (x0, y0, h00), (x1, y1, h11), (x0, y1, h01), t_max),
     )
 
 
@@ -240,11 +254,15 @@ def _cell_triangles(scene, i, j):
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_terrain(ox, oy, oz, dx, dy, dz, t_max, heights, cell_top, terrain_span, origin, cell):
-    """First t in [0, t_max] at which the ray meets the terrain (the fields of a
-    :class:`Scene`, passed apart: reading them out of the NamedTuple costs more per call
-    than a ray that misses); inf if none. Visits the cells under the ray's ground track
-    in the order the ray crosses them (2D DDA) and stops at the first cell with a hit."""
+def ray_terrain(ray, t_max, terrain):
+    """First t in [0, t_max] at which the ray ``(ox, oy, oz, dx, dy, dz)`` (|d| = 1) meets
+    the terrain; inf if none. ``terrain`` is the tuple ``(heights, cell_top, terrain_span,
+    origin, cell)`` of a :class:`Scene`'s fields (:func:`terrain_of`: reading them out of
+    the Scene per call costs more than a ray that misses). Visits the cells under the
+    ray's ground track in the order the ray crosses them (2D DDA) and stops at the first
+    cell with a hit."""
+    ox, oy, oz, dx, dy, dz = ray
+    heights, cell_top, terrain_span, origin, cell = terrain
     nx, ny = cell_top.shape
     if nx == 0:
         return math.inf
@@ -300,7 +318,7 @@ def _ray_terrain(ox, oy, oz, dx, dy, dz, t_max, heights, cell_top, terrain_span,
         # The ray's height over this cell spans its heights at t_enter and t_leave.
         z_low = oz + dz * (t_leave if dz < 0.0 else t_enter)
         if z_low <= cell_top[i, j]:
-            hit = _ray_cell(ox, oy, oz, dx, dy, dz, t_max, heights, x_lo, y_lo, cell, i, j)
+            hit = _ray_cell(ray, t_max, heights, origin, cell, i, j)
             if hit < math.inf:
                 return hit
         if t_leave >= t1:
@@ -345,27 +363,25 @@ def cast(origin, directions, max_range, scene):
             near[count] = k
             count += 1
     out = np.empty(directions.shape[0])
-    heights, cell_top, span = scene.heights, scene.cell_top, scene.terrain_span
-    corner, cell = scene.origin, scene.cell
-    for ray in range(directions.shape[0]):
-        dx, dy, dz = directions[ray, 0], directions[ray, 1], directions[ray, 2]
-        best = _ray_terrain(
-            ox, oy, oz, dx, dy, dz, max_range, heights, cell_top, span, corner, cell
-        )
+    terrain = terrain_of(scene)
+    shapes = (bounds, capsules)
+    for index in range(directions.shape[0]):
+        ray = (ox, oy, oz, directions[index, 0], directions[index, 1], directions[index, 2])
+        best = ray_terrain(ray, max_range, terrain)
         for n in range(count):
-            k = near[n]
-            t = _ray_shape(ox, oy, oz, dx, dy, dz, bounds, capsules, k, best)
-            best = min(best, t)
-        out[ray] = min(best, max_range)
+            best = min(best, ray_shape(ray, shapes, near[n], best))
+        out[index] = min(best, max_range)
     return out
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_shape(ox, oy, oz, dx, dy, dz, bounds, capsules, k, best):
-    """The ray's first entry into shape ``k`` (a row of a scene's ``bounds``: its
-    capsules, then its spheres); inf when its bounding sphere is missed or met beyond
-    ``best``. Takes the arrays, not the scene: reading them out of the NamedTuple per call
-    costs more than the test."""
+def ray_shape(ray, shapes, k, best):
+    """The ray ``(ox, oy, oz, dx, dy, dz)``'s first entry into shape ``k`` (a row of a
+    scene's ``bounds``: its capsules, then its spheres), ``shapes`` the tuple ``(bounds,
+    capsules)`` of the scene's arrays (reading them out of the Scene per call costs more
+    than the test); inf when its bounding sphere is missed or met beyond ``best``."""
+    ox, oy, oz, dx, dy, dz = ray
+    bounds, capsules = shapes
     r = bounds[k, 3]
     cx, cy, cz = bounds[k, 0] - ox, bounds[k, 1] - oy, bounds[k, 2] - oz
     along = cx * dx + cy * dy + cz * dz
@@ -373,8 +389,14 @@ def _ray_shape(ox, oy, oz, dx, dy, dz, bounds, capsules, k, best):
     if off2 > r * r or along + r < 0.0 or along - r > best:
         return math.inf
     if k < capsules.shape[0]:
-        return _ray_capsule(ox, oy, oz, dx, dy, dz, capsules, k)
-    return _ray_sphere(ox, oy, oz, dx, dy, dz, bounds[k, 0], bounds[k, 1], bounds[k, 2], r)
+        return _ray_capsule(ray, capsules, k)
+    return _ray_sphere(ray, bounds[k, 0], bounds[k, 1], bounds[k, 2], r)
+
+
+@numba.njit(cache=True)
+def terrain_of(scene):
+    """The tuple of ``scene``'s terrain fields :func:`ray_terrain` takes."""
+    return scene.heights, scene.cell_top, scene.terrain_span, scene.origin, scene.cell
 
 
 @numba.njit(cache=True)
@@ -389,10 +411,14 @@ def _segment_distance(p, a, b):
 
 
 @numba.njit(cache=True)
-def _triangle_distance(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
-    """Distance from point p to triangle a, b, c [m] (Ericson, Real-Time Collision
-    Detection, 5.1.5: the closest point by the Voronoi region of p). Scalars in and out,
-    so the call allocates nothing."""
+def _triangle_distance(p, a, b, c):
+    """Distance from point p to triangle a, b, c [m], each an (x, y, z) tuple (Ericson,
+    Real-Time Collision Detection, 5.1.5: the closest point by the Voronoi region of p).
+    Scalars in and out, so the call allocates nothing."""
+    px, py, pz = p
+    ax, ay, az = a
+    bx, by, bz = b
+    cx, cy, cz = c
     abx, aby, abz = bx - ax, by - ay, bz - az
     acx, acy, acz = cx - ax, cy - ay, cz - az
     apx, apy, apz = px - ax, py - ay, pz - az
@@ -504,7 +530,7 @@ def clearance(point, reach, scene):
                 h00, h10, h11, h01 = h[i, j], h[i + 1, j], h[i + 1, j + 1], h[i, j + 1]
                 best = min(
                     best,
-                    _triangle_distance(px, py, pz, x0, y0, h00, x1, y0, h10, x1, y1, h11),
-                    _triangle_distance(px, py, pz, x0, y0, h00, x1, y1, h11, x0, y1, h01),
+                    _triangle_distance((px, py, pz), (x0, y0, h00), (x1, y0, h10), (x1, y1, h11)),
+                    _triangle_distance((px, py, pz), (x0, y0, h00), (x1, y1, h11), (x0, y1, h01)),
                 )
     return best

@@ -40,8 +40,8 @@ import numba
 import numpy as np
 
 from uav_nav_gym.config import LidarConfig
-from uav_nav_gym.geometry3d import Scene, _ray_shape, _ray_terrain
-from uav_nav_gym.sensors import _add_clutter, apply_noise, beam_directions
+from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain, terrain_of
+from uav_nav_gym.sensors import add_clutter, apply_noise, beam_directions
 
 __all__ = ["Beams", "beams", "scan3d", "scan3d_into", "scan_ranges", "world_directions"]
 
@@ -105,14 +105,14 @@ def world_directions(rotation: np.ndarray, body_directions: np.ndarray) -> np.nd
 
 
 @numba.njit(cache=True, inline="always")
-def _visit_window(
-    origin, rotation, world, bounds, capsules, k, cx, cy, cz, radius, elevations, bins,
-    stamp, best,
-):  # fmt: skip
-    """Range against shape ``k`` every beam, once (``stamp``), whose direction may pass
-    through the ball (c, radius) (world frame; a part of shape ``k``): the beams of the
-    rings within the ball's angular radius of its centre's elevation and the azimuth
-    bins within the cap's azimuth spread, ``asin(sin alpha / cos e)``."""
+def _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best):
+    """Range against shape ``k`` (of ``shapes`` = (bounds, capsules)) every beam, once
+    (``stamp``), whose direction may pass through ``ball`` = (cx, cy, cz, radius) (world
+    frame; a part of shape ``k``): the beams of the ``rings`` = (elevations, bins) within
+    the ball's angular radius of its centre's elevation, and the azimuth bins within the
+    cap's azimuth spread, ``asin(sin alpha / cos e)``."""
+    cx, cy, cz, radius = ball
+    elevations, bins = rings
     ox, oy, oz = origin[0], origin[1], origin[2]
     wx, wy, wz = cx - ox, cy - oy, cz - oz
     dist = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -146,19 +146,19 @@ def _visit_window(
             ray = row + (first + m) % bins
             if stamp[ray] != k:
                 stamp[ray] = k
-                t = _ray_shape(ox, oy, oz, dx[ray], dy[ray], dz[ray], bounds, capsules, k,
-                               best[ray])  # fmt: skip
+                t = ray_shape((ox, oy, oz, dx[ray], dy[ray], dz[ray]), shapes, k, best[ray])
                 if t < best[ray]:
                     best[ray] = t
 
 
 @numba.njit(cache=True)
-def _local_span(origin, reach, heights, cell_top, terrain_span, corner, cell):
+def _local_span(origin, reach, scene):
     """(2,) the lowest and highest terrain vertex of the cells within ``reach`` [m] of
     ``origin`` in x and y: a tighter band for one scan's terrain traversal than the whole
-    terrain's (``terrain_span`` when no cell is within reach)."""
+    terrain's (the whole terrain's span when no cell is within reach)."""
+    heights, cell_top, corner, cell = scene.heights, scene.cell_top, scene.origin, scene.cell
     nx, ny = cell_top.shape
-    span = terrain_span.copy()
+    span = scene.terrain_span.copy()
     if nx == 0:
         return span
     i0 = max(math.floor((origin[0] - reach - corner[0]) / cell), 0)
@@ -220,13 +220,13 @@ def scan_ranges(
             gap[count] = dist - bounds[k, 3]
             count += 1
     order = np.argsort(gap[:count])
+    shapes = (bounds, capsules)
+    rings = (elevations, bins)
     for n in range(count):
         k = near[order[n]]
         if k >= n_caps:
-            _visit_window(
-                origin, rotation, world, bounds, capsules, k, bounds[k, 0], bounds[k, 1],
-                bounds[k, 2], bounds[k, 3], elevations, bins, stamp, best,
-            )  # fmt: skip
+            ball = (bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3])
+            _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best)
             continue
         ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
         ex, ey, ez = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
@@ -235,18 +235,15 @@ def scan_ranges(
         radius = 0.5 * length / pieces + capsules[k, 6]
         for p in range(pieces):
             f = (p + 0.5) / pieces
-            _visit_window(
-                origin, rotation, world, bounds, capsules, k, ax + f * ex, ay + f * ey,
-                az + f * ez, radius, elevations, bins, stamp, best,
-            )  # fmt: skip
-    heights, cell_top, corner, cell = scene.heights, scene.cell_top, scene.origin, scene.cell
-    span = _local_span(origin, cast_range, heights, cell_top, scene.terrain_span, corner, cell)
+            ball = (ax + f * ex, ay + f * ey, az + f * ez, radius)
+            _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best)
+    heights, cell_top, _, corner, cell = terrain_of(scene)
+    span = _local_span(origin, cast_range, scene)
+    terrain = (heights, cell_top, span, corner, cell)
     dx, dy, dz = world[0], world[1], world[2]
     for ray in range(n_rays):
         reach = min(best[ray], cast_range)
-        t = _ray_terrain(
-            ox, oy, oz, dx[ray], dy[ray], dz[ray], reach, heights, cell_top, span, corner, cell
-        )
+        t = ray_terrain((ox, oy, oz, dx[ray], dy[ray], dz[ray]), reach, terrain)
         if t < best[ray]:
             best[ray] = t
     return best
@@ -258,11 +255,7 @@ def scan3d_into(
     rotation: np.ndarray,
     scene: Scene,
     beams: Beams,
-    sensed_range: float,
-    dead: np.ndarray,
-    clutter: np.ndarray,
-    clutter_low: float,
-    clutter_high: float,
+    faults: tuple,
     ranges: np.ndarray,
     points: np.ndarray,
     hits: np.ndarray,
@@ -272,15 +265,17 @@ def scan3d_into(
     Args:
         position: (3,) world frame [m]; rotation: (3, 3) world from body.
         scene: the shapes and terrain; beams: the lidar (:class:`Beams`).
-        sensed_range: how far the beams sense [m] (``beams.max_range`` without faults);
-            dead: (N,) bool beams that never return (all False without faults);
-            clutter (2 k,), clutter_low, clutter_high: the spurious returns as
-            :func:`uav_nav_gym.sensors.faulty_scan_into` adds them (empty without).
+        faults: the tuple ``(sensed_range, dead, clutter, clutter_low, clutter_high)``: how
+            far the beams sense [m] (``beams.max_range`` without faults), (N,) bool beams
+            that never return (all False without), and the spurious returns' uniforms (2 k,)
+            and range [m] as :func:`uav_nav_gym.sensors.faulty_scan_into` adds them (empty
+            without).
         ranges: (N,) float64 [m], points: (N, 3) float32 body frame [m], hits: (N,)
             float32: outputs; a lost or missing return reads ``max_range`` with hit 0.
     """
     body = beams.body_directions
     max_range = beams.max_range
+    sensed_range, dead, clutter, clutter_low, clutter_high = faults
     best = scan_ranges(position, rotation, body, beams.elevations, beams.bins, sensed_range, scene)
     for i in range(body.shape[0]):
         t = best[i]
@@ -293,7 +288,7 @@ def scan3d_into(
         points[i, 2] = t * body[i, 2]
         hits[i] = 1.0 if hit else 0.0
     if clutter.shape[0] > 0:
-        _add_clutter(
+        add_clutter(
             ranges, hits, points, body, dead, sensed_range, clutter, clutter_low, clutter_high
         )
 
@@ -332,10 +327,8 @@ def scan3d(
     points = np.empty((n, 3), dtype=np.float32)
     hits = np.empty(n, dtype=np.float32)
     no_dead = np.zeros(n, dtype=np.bool_)
-    scan3d_into(
-        position, rotation, scene, geometry, geometry.max_range, no_dead, np.empty(0), 0.0, 0.0,
-        ranges, points, hits,
-    )  # fmt: skip
+    faults = (geometry.max_range, no_dead, np.empty(0), 0.0, 0.0)
+    scan3d_into(position, rotation, scene, geometry, faults, ranges, points, hits)
     if lidar.range_noise_std == 0.0 and lidar.dropout == 0.0:
         return points, hits
     return apply_noise(ranges, hits, lidar, geometry.body_directions, rng)

@@ -299,7 +299,7 @@ def faulty_scan_into(
         points[i, 1] = t * body_directions[i, 1]
         points[i, 2] = t * body_directions[i, 2]
         hits[i] = 1.0 if hit else 0.0
-    _add_clutter(
+    add_clutter(
         ranges, hits, points, body_directions, dead, sensed_range, clutter_uniforms,
         faults.clutter_low, faults.clutter_high,
     )  # fmt: skip
@@ -608,21 +608,21 @@ def _fault_kernel(
     clutter_high: float,
 ) -> None:
     """The faults on a scan cast at the nominal range, in place: lost returns (beyond
-    the sensing range, dead beams), then the spurious ones (:func:`_add_clutter`)."""
+    the sensing range, dead beams), then the spurious ones (:func:`add_clutter`)."""
     for i in range(ranges.shape[0]):
         if hits[i] > 0.5 and (dead[i] or ranges[i] > sensed_range):
             ranges[i] = max_range
             hits[i] = 0.0
             for c in range(3):
                 points[i, c] = max_range * body_directions[i, c]
-    _add_clutter(
+    add_clutter(
         ranges, hits, points, body_directions, dead, sensed_range, uniforms, clutter_low,
         clutter_high,
     )  # fmt: skip
 
 
 @numba.njit(cache=True)
-def _add_clutter(
+def add_clutter(
     ranges: np.ndarray,
     hits: np.ndarray,
     points: np.ndarray,

@@ -285,7 +285,7 @@ def advance(
 
 
 @njit(cache=True)
-def _empty_observation(n_rays: int) -> ObservationBuffers:
+def empty_observation(n_rays: int) -> ObservationBuffers:
     return ObservationBuffers(
         np.empty((n_rays, 3), dtype=np.float32),
         np.empty(n_rays, dtype=np.float32),
@@ -320,7 +320,7 @@ def observe(
     """
     lidar = LidarGeometry(body_directions, max_range)
     bounds = ObservationBounds(position_low, position_high, velocity_bound)
-    out = _empty_observation(lidar.body_directions.shape[0])
+    out = empty_observation(lidar.body_directions.shape[0])
     observe_into(state, trees, lidar, bounds, out)
     return out.points, out.hits, out.ranges, out.position, out.velocity, out.quaternion
 
@@ -351,7 +351,7 @@ def observe_faulty(
     lidar = LidarGeometry(body_directions, max_range)
     bounds = ObservationBounds(position_low, position_high, velocity_bound)
     faults = FaultParameters(*faults)
-    out = _empty_observation(lidar.body_directions.shape[0])
+    out = empty_observation(lidar.body_directions.shape[0])
     roll, pitch, yaw = state[6], state[7], state[8]
     faulty_scan_into(
         state[0:3],
@@ -364,7 +364,7 @@ def observe_faulty(
         out.points,
         out.hits,
     )
-    _own_state_into(state, bounds, out)
+    own_state_into(state, bounds, out)
     return out.points, out.hits, out.ranges, out.position, out.velocity, out.quaternion
 
 
@@ -387,11 +387,11 @@ def observe_into(
         out.points,
         out.hits,
     )
-    _own_state_into(state, bounds, out)
+    own_state_into(state, bounds, out)
 
 
 @njit(cache=True)
-def _own_state_into(state: np.ndarray, bounds: ObservationBounds, out: ObservationBuffers) -> None:
+def own_state_into(state: np.ndarray, bounds: ObservationBounds, out: ObservationBuffers) -> None:
     """The vehicle's own observed state (clipped position, velocity, quaternion)."""
     position_low = bounds.position_low
     position_high = bounds.position_high

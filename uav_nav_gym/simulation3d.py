@@ -31,8 +31,8 @@ from uav_nav_gym.geometry3d import Scene, clearance, terrain_height
 from uav_nav_gym.lidar3d import Beams, scan3d_into
 from uav_nav_gym.simulation import (
     ObservationBounds,
-    _empty_observation,
-    _own_state_into,
+    empty_observation,
+    own_state_into,
 )
 
 __all__ = ["FAR", "advance3d", "observe3d", "path_clearance3d", "start_clearance"]
@@ -232,48 +232,35 @@ def start_clearance(scene: Scene, point: np.ndarray) -> float:
 def observe3d(
     state: np.ndarray,
     scene: Scene,
-    body_directions: np.ndarray,
-    elevations: np.ndarray,
-    bins: int,
-    max_range: float,
+    beams: Beams,
     position_low: np.ndarray,
     position_high: np.ndarray,
     velocity_bound: float,
-    sensed_range: float,
-    dead: np.ndarray,
-    clutter: np.ndarray,
-    clutter_low: float,
-    clutter_high: float,
+    faults: tuple,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The observation arrays of ``state`` (9,) in the 3D world, in one compiled call.
 
     Args:
-        body_directions, elevations, bins, max_range: the fields of
-            :class:`~uav_nav_gym.lidar3d.Beams`; position_low, position_high,
-            velocity_bound: those of :class:`~uav_nav_gym.simulation.ObservationBounds`;
-            sensed_range, dead, clutter, clutter_low, clutter_high: the episode's lidar
-            faults as :func:`~uav_nav_gym.lidar3d.scan3d_into` takes them (without
-            faults: ``max_range``, all False, empty).
+        beams: the lidar (:class:`~uav_nav_gym.lidar3d.Beams`); position_low,
+            position_high, velocity_bound: the fields of
+            :class:`~uav_nav_gym.simulation.ObservationBounds`; faults: the episode's lidar
+            faults as :func:`~uav_nav_gym.lidar3d.scan3d_into` takes them (without faults:
+            ``(max_range, all False, empty, 0, 0)``).
 
     Returns:
         The fields of :class:`~uav_nav_gym.simulation.ObservationBuffers`, in order.
     """
-    beams = Beams(body_directions, elevations, bins, max_range)
     bounds = ObservationBounds(position_low, position_high, velocity_bound)
-    out = _empty_observation(body_directions.shape[0])
+    out = empty_observation(beams.body_directions.shape[0])
     scan3d_into(
         state[0:3],
         rotation_matrix(state[6], state[7], state[8]),
         scene,
         beams,
-        sensed_range,
-        dead,
-        clutter,
-        clutter_low,
-        clutter_high,
+        faults,
         out.ranges,
         out.points,
         out.hits,
     )
-    _own_state_into(state, bounds, out)
+    own_state_into(state, bounds, out)
     return out.points, out.hits, out.ranges, out.position, out.velocity, out.quaternion
