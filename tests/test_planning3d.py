@@ -12,6 +12,7 @@ import pytest
 from planners import make_policy
 from planners.mpc.planning3d import (
     clear_along_velocity,
+    floor_and_ceiling_blocked,
     nearest_free_cell,
     obstacle_ahead,
     sample_polyline3d,
@@ -153,3 +154,16 @@ def test_a_wall_below_the_ceiling_is_climbed_over_only_in_3d(planning: str) -> N
     crossing = np.interp(10.0, path[:, 0], path[:, 2])
     assert crossing > 2.4 + policy.spec.radius
     assert path[:, 2].max() <= env.vehicle_spec.flight_volume_high[2]
+
+
+def test_the_layers_along_the_floor_and_the_ceiling_are_blocked() -> None:
+    spec = UAVForestEnv().vehicle_spec  # flight volume z from 0 to 5 m
+    voxels = VoxelMap([0.0, 0.0, 0.2], [2.0, 2.0, 5.0], resolution=0.1, inflation=0.2)
+    voxels.insert_points(np.array([[1.0, 1.0, 2.5]]))
+    grid = floor_and_ceiling_blocked(voxels, spec, 0.4, ground_margin=0.2)
+    centres = 0.2 + (np.arange(voxels.shape[2]) + 0.5) * 0.1
+    near = (centres < 0.6) | (centres > 4.6)
+    assert near.sum() == 8  # 0.25, 0.35, 0.45, 0.55 and 4.65, 4.75, 4.85, 4.95
+    assert grid[:, :, near].all()
+    assert np.array_equal(grid[:, :, ~near], voxels.inflated[:, :, ~near])
+    assert grid[:, :, ~near].any() and not grid[:, :, ~near].all()

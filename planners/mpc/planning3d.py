@@ -10,9 +10,10 @@ themselves:
 
 - the map spans the whole flight band (from ``ground_margin`` above the floor to the
   ceiling), and the terrain's returns are obstacles like any other;
-- Jump Point Search runs on the inflated 3D grid (:attr:`VoxelMap.inflated`), from the
-  nearest free voxel to the vehicle to the nearest free voxel to the goal, and keeps each
-  waypoint's altitude;
+- Jump Point Search runs on the inflated 3D grid (:attr:`VoxelMap.inflated`, with the
+  layers within the inflated radius of the flight volume's floor and ceiling blocked:
+  :func:`floor_and_ceiling_blocked`), from the nearest free voxel to the vehicle to the
+  nearest free voxel to the goal, and keeps each waypoint's altitude;
 - the path check, the safe speed's free distance and its look along the velocity sample
   the path and the velocity line in 3D (:func:`sample_polyline3d`, :func:`sample_ray3d`)
   and read voxel states (:meth:`VoxelMap.voxel_states`) instead of column states;
@@ -34,6 +35,7 @@ from scipy.ndimage import distance_transform_edt
 __all__ = [
     "PLANNING_MODES",
     "clear_along_velocity",
+    "floor_and_ceiling_blocked",
     "nearest_free_cell",
     "obstacle_ahead",
     "sample_polyline3d",
@@ -42,6 +44,23 @@ __all__ = [
 
 PLANNING_MODES: tuple[str, ...] = ("columns", "3d")
 """The MPC's planning modes: on occupied (X, Y) columns at one altitude, or in 3D."""
+
+
+def floor_and_ceiling_blocked(
+    voxels, spec, clearance: float, ground_margin: float = 0.0
+) -> np.ndarray:
+    """(X, Y, Z) bool: the map's inflated voxels, and every layer whose centres lie less
+    than ``clearance`` [m] above ``ground_margin`` over the flight volume's floor, or less
+    than ``clearance`` below its ceiling (``spec.flight_volume_low/high``). The map leaves
+    out the returns below ``ground_margin`` (the ground), so terrain lower than that is
+    not in it: the search keeps the inflated radius above that height."""
+    grid = np.array(voxels.inflated)
+    centres = voxels.low[2] + (np.arange(voxels.shape[2]) + 0.5) * voxels.resolution
+    near = (centres < spec.flight_volume_low[2] + ground_margin + clearance) | (
+        centres > spec.flight_volume_high[2] - clearance
+    )
+    grid[:, :, near] = True
+    return grid
 
 
 def nearest_free_cell(blocked: np.ndarray, cell) -> tuple[int, int, int] | None:

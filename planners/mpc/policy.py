@@ -108,6 +108,7 @@ from planners.mpc.lookahead import (
 from planners.mpc.planning3d import (
     PLANNING_MODES,
     clear_along_velocity,
+    floor_and_ceiling_blocked,
     nearest_free_cell,
     obstacle_ahead,
     sample_polyline3d,
@@ -637,7 +638,12 @@ class MpcPolicy:
         self._searched = True
         self._steps_since_plan = 0
         if self.planning == "3d":
-            grid = np.array(self._map.inflated)
+            grid = floor_and_ceiling_blocked(
+                self._map,
+                self.spec,
+                self.spec.radius + self.planner.inflation_margin,
+                self.planner.ground_margin,
+            )
             start = nearest_free_cell(grid, self._map.world_to_index(position, clip=True))
             target = nearest_free_cell(grid, self._map.world_to_index(goal, clip=True))
         else:
