@@ -47,7 +47,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-__all__ = ["OptimalPath", "optimal_path", "traversability"]
+__all__ = ["OptimalPath", "check_point_layout", "optimal_path", "traversability"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -283,8 +283,11 @@ def _point_tangents(px, py, skip, centres, radii, ylo, yhi, goal_radius):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _traversability_kernel(trees, low, high, spacing, rays):
-    """Mean over AvoidBench's check points of the mean free ray length [m]."""
+def check_point_layout(low, high, spacing):
+    """AvoidBench's check points of the box ``low``-``high`` (3,) [m]: per axis, (3,) int64
+    counts and (3,) offsets [m] of the first point from ``low`` (``calNeighborPoints``:
+    for an extent e with ``n = floor(e / spacing) > 1``, ``n - 1`` points from ``(e - n
+    spacing + spacing) / 2`` on, else one point at ``e / 2``), ``spacing`` apart."""
     counts = np.empty(3, np.int64)
     bias = np.empty(3)
     for a in range(3):
@@ -296,6 +299,13 @@ def _traversability_kernel(trees, low, high, spacing, rays):
         else:
             bias[a] = extent / 2.0
             counts[a] = 1
+    return counts, bias
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _traversability_kernel(trees, low, high, spacing, rays):
+    """Mean over AvoidBench's check points of the mean free ray length [m]."""
+    counts, bias = check_point_layout(low, high, spacing)
     # AvoidBench's ray direction (sin, cos) of angle q * 2 pi / rays: ray 0 along +y.
     ux = np.empty(rays)
     uy = np.empty(rays)

@@ -54,6 +54,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from evaluation.measurement.optimal_path import check_point_layout
 from uav_nav_gym.geometry3d import Scene, cast, clearance
 from uav_nav_gym.world3d import VoxelGrid, free_voxels
 
@@ -183,9 +184,14 @@ def _clearance_of(p, scene, bins, terrain):
 
 
 @numba.njit(cache=True)
-def _segment_clear(a, b, radius, tolerance, scene, terrain, bins):
-    """(clear, least clearance seen [m]) of segment a-b by sphere tracing (module
-    docstring)."""
+def _walk(a, b, radius, tolerance, least_mode, scene, terrain, bins):
+    """Sphere tracing along segment a-b on the exact clearance c (1-Lipschitz), returning
+    (clear, least clearance met [m]).
+
+    Test mode (``least_mode`` False): stop at the first point with ``c < radius``; step
+    ``max(c - radius, tolerance)``, so an accepted segment keeps ``radius - tolerance``.
+    Least mode: walk it all, stepping ``max(c - m, tolerance)`` with m the running
+    minimum, so no point below ``m - tolerance`` is stepped over."""
     length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
     p = np.empty(3)
     s = 0.0
@@ -196,31 +202,24 @@ def _segment_clear(a, b, radius, tolerance, scene, terrain, bins):
             p[axis] = a[axis] + f * (b[axis] - a[axis])
         c = _clearance_of(p, scene, bins, terrain)
         least = min(least, c)
-        if c < radius:
+        if not least_mode and c < radius:
             return False, least
         if f >= 1.0:
             return True, least
-        s += max(c - radius, tolerance)
+        s += max(c - (least if least_mode else radius), tolerance)
+
+
+@numba.njit(cache=True)
+def _segment_clear(a, b, radius, tolerance, scene, terrain, bins):
+    """(clear, least clearance seen [m]) of segment a-b (module docstring)."""
+    return _walk(a, b, radius, tolerance, False, scene, terrain, bins)
 
 
 @numba.njit(cache=True)
 def _least_clearance(a, b, scene, terrain, bins):
-    """The least clearance along segment a-b [m], within ``_LEAST_TOLERANCE``: sphere
-    tracing against the running minimum m (a point within ``c - m`` of one at clearance
-    c keeps at least m), so no point below ``m - _LEAST_TOLERANCE`` is stepped over."""
-    length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
-    p = np.empty(3)
-    s = 0.0
-    least = math.inf
-    while True:
-        f = 1.0 if length <= 0.0 else min(s / length, 1.0)
-        for axis in range(3):
-            p[axis] = a[axis] + f * (b[axis] - a[axis])
-        c = _clearance_of(p, scene, bins, terrain)
-        least = min(least, c)
-        if f >= 1.0:
-            return least
-        s += max(c - least, _LEAST_TOLERANCE)
+    """The least clearance along segment a-b [m], within ``_LEAST_TOLERANCE``."""
+    _, least = _walk(a, b, 0.0, _LEAST_TOLERANCE, True, scene, terrain, bins)
+    return least
 
 
 def _terrain_only(scene: Scene) -> Scene:
@@ -565,17 +564,7 @@ def optimal_path3d(
 @numba.njit(cache=True)
 def _traversability_kernel(scene, low, high, spacing, rays):
     """Mean over AvoidBench's check points of the mean free ray length [m]."""
-    counts = np.empty(3, np.int64)
-    bias = np.empty(3)
-    for a in range(3):
-        extent = high[a] - low[a]
-        layers = math.floor(extent / spacing)
-        if layers > 1:
-            bias[a] = (extent - layers * spacing + spacing) / 2.0
-            counts[a] = layers - 1
-        else:
-            bias[a] = extent / 2.0
-            counts[a] = 1
+    counts, bias = check_point_layout(low, high, spacing)
     directions = np.zeros((rays, 3))
     for q in range(rays):  # AvoidBench's ray q at angle q 2 pi / rays: ray 0 along +y
         directions[q, 0] = math.sin(q * 2.0 * math.pi / rays)

@@ -742,18 +742,7 @@ class VoxelMap:
         xy = np.ascontiguousarray(xy.reshape(-1, xy.shape[-1] if xy.ndim else 1))
         if xy.shape[1] < 2:
             raise ValueError(f"points must be (K, 2+) world points [m], got shape {xy.shape}.")
-        blocked = np.empty(len(xy), dtype=np.bool_)
-        known = np.empty(len(xy), dtype=np.bool_)
-        _column_lookup(
-            xy,
-            self.low,
-            self.resolution,
-            self._layers.column_blocked,
-            self._layers.stamp if seen else self._layers.stamp[:0],
-            blocked,
-            known,
-        )
-        return blocked, known
+        return self._lookup(_column_lookup, xy, self._layers.column_blocked, seen)
 
     def voxel_states(self, points, seen: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The 3D counterpart of :meth:`column_states`, for the MPC's 3D planning mode: for
@@ -763,17 +752,15 @@ class VoxelMap:
         xyz = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
         if xyz.ndim != 2 or xyz.shape[1] != 3:
             raise ValueError(f"points must be (K, 3) world points [m], got shape {xyz.shape}.")
-        blocked = np.empty(len(xyz), dtype=np.bool_)
-        known = np.empty(len(xyz), dtype=np.bool_)
-        _voxel_lookup(
-            xyz,
-            self.low,
-            self.resolution,
-            self._layers.inflated,
-            self._layers.stamp if seen else self._layers.stamp[:0],
-            blocked,
-            known,
-        )
+        return self._lookup(_voxel_lookup, xyz, self._layers.inflated, seen)
+
+    def _lookup(self, kernel, points, layer, seen: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(blocked, seen) (K,) bool of ``points`` by ``kernel`` (a lookup of ``layer``
+        and, if ``seen``, of the stamps; an empty stamp array leaves all unseen)."""
+        blocked = np.empty(len(points), dtype=np.bool_)
+        known = np.empty(len(points), dtype=np.bool_)
+        stamp = self._layers.stamp if seen else self._layers.stamp[:0]
+        kernel(points, self.low, self.resolution, layer, stamp, blocked, known)
         return blocked, known
 
     # ---- updates -------------------------------------------------------------------
