@@ -9,7 +9,10 @@ whether the forest needs altitude changes (measurement side: it reads the forest
 check, which no pilot sees), and the pilots' paired outcomes.
 
 Pilots: ``mpc`` (the MPC in its 3D planning mode, ``planning="3d"``), ``mpc_columns`` (the
-same MPC in the column mode it flies ``UAVForest-v0`` with) and ``apf``.
+same MPC in the column mode it flies ``UAVForest-v0`` with), ``apf`` (the APF with its 3D
+settings: each azimuth sector's nearest return pushes once, ``repulsion="sectors"``, from
+0.8 m; chosen on tuning seeds 1000-1007, docs/pilots.md) and ``apf_rings`` (the APF as
+tuned for ``UAVForest-v0``).
 
 Run: python -m evaluation.flights3d --pilots mpc,mpc_columns,apf --seeds 1000-1009
      [--speed 1] [--out runs/flights3d]
@@ -36,7 +39,8 @@ from uav_nav_gym.config import preset
 PILOTS: dict[str, tuple[str, dict]] = {
     "mpc": ("mpc", {"planning": "3d"}),
     "mpc_columns": ("mpc", {"planning": "columns"}),
-    "apf": ("apf", {}),
+    "apf": ("apf", {"repulsion": "sectors", "influence_distance": 0.8}),
+    "apf_rings": ("apf", {}),
 }
 FIELDS = (
     "pilot", "seed", "speed", "outcome", "steps", "time_s", "path_length_m", "min_z_m",

@@ -52,6 +52,15 @@ explicit ``cruise_speed`` (or ``max_speed``) option overrides the observation; w
 key in the observation (an older env, a wrapper that drops it) the cruise speed is the
 ``cruise_speed`` default, 1 m/s.
 
+With ``repulsion="sectors"`` (for ``UAVForest3D-v0``; the default ``"rings"`` is the sum
+above) each azimuth sector around the vehicle (as many as the lidar has bins) pushes once,
+by its nearest return, with no division by the channels: in a 3D forest a thin branch or
+limb is hit by one or two of the 32 rings, and in the ring sum it pushed as 1/32 of a
+trunk. ``evaluation.flights3d`` flies it with ``influence_distance=0.8``: on tuning seeds
+1000-1007 of ``UAVForest3D-v0`` the ring sum reached 0 of 8 (twice or four times its gain,
+or 0.8 m: 0, 1, 1), sectors 1, sectors from 0.8 m 3, from 1.0 m 2 (the rest mostly
+local minima: timeouts).
+
 Faster than 1 m/s the field adapts (:func:`speed_rule`, ``adapt_to_speed=False`` turns it
 off): with ``s = v_ref / 1 m/s``, the distances (influence, slowdown, arrival) grow by
 ``s``, the repulsion gain by ``s^4`` and the acceleration limit by ``s``, so that the
@@ -156,6 +165,10 @@ def speed_rule(parameters: ApfParameters, cruise_speed: float) -> dict[str, floa
     return changes
 
 
+REPULSION_MODES: tuple[str, ...] = ("rings", "sectors")
+"""How the returns' pushes add up (:class:`ApfPolicy` option ``repulsion``)."""
+
+
 class ApfPolicy:
     """The APF pilot; see the module docstring. ``diagnostics`` holds its last field."""
 
@@ -166,9 +179,19 @@ class ApfPolicy:
         "estimate_disturbance",
         "blind_sector_yaw",
         "safe_speed",
+        "repulsion",
     )
 
     def __init__(self, spec: VehicleSpec, **options: Any) -> None:
+        repulsion = options.pop("repulsion", "rings")
+        if repulsion not in REPULSION_MODES:
+            raise ValueError(
+                f"repulsion={repulsion!r} is invalid: expected one of {REPULSION_MODES} "
+                "('rings': every return pushes, the sum over the lidar's rings averaged, as "
+                "tuned for UAVForest-v0; 'sectors': each azimuth sector's nearest return "
+                "pushes once, for UAVForest3D-v0's thin branches)."
+            )
+        self.repulsion = repulsion
         self.parameters: ApfParameters
         flags = ("adapt_to_speed", "estimate_disturbance", "blind_sector_yaw", "safe_speed")
         self.parameters, extra = split_options(ApfParameters, options, flags)
@@ -189,6 +212,7 @@ class ApfPolicy:
         self.spec = spec
         self.controller = AttitudeThrustController(spec)
         self._channels = spec.lidar.channels
+        self._sectors = spec.lidar.azimuth_bins
         self._yaw: float | None = None
         # World-frame returns near the vehicle in the previous scan (the persistence filter).
         self._previous_returns: np.ndarray | None = None
@@ -324,7 +348,17 @@ class ApfPolicy:
         rho = rho[near]
         unit = away[near] / np.maximum(centre_distance[near], 1e-9)[:, None]
         magnitude = p.repulsion_gain * (1.0 / rho - 1.0 / p.influence_distance) / rho**2
-        radial = (magnitude[:, None] * unit).sum(axis=0) / self._channels
+        if self.repulsion == "sectors":
+            # Each azimuth sector around the vehicle pushes once, by its nearest return:
+            # a thin branch hit by one ring then pushes as hard as a trunk hit by all.
+            bearing = np.arctan2(-unit[:, 1], -unit[:, 0]) % (2.0 * math.pi)
+            sector = np.floor(bearing / (2.0 * math.pi) * self._sectors).astype(np.int64)
+            order = np.lexsort((-magnitude, sector))
+            _, first = np.unique(sector[order], return_index=True)
+            keep = order[first]
+            radial = (magnitude[keep, None] * unit[keep]).sum(axis=0)
+        else:
+            radial = (magnitude[:, None] * unit).sum(axis=0) / self._channels
         # Vortex: the radial push turned by 90 degrees about z, toward the goal's side.
         tangent = np.array([-radial[1], radial[0], 0.0])
         if float(np.dot(tangent, to_goal)) < 0:

@@ -138,3 +138,54 @@ def test_speed_rule_scales_the_field_above_1_m_per_s():
     assert explicit.episode_parameters.influence_distance == 0.7
     with pytest.raises(ValueError, match="adapt_to_speed"):
         make_policy("apf", env.vehicle_spec, adapt_to_speed="yes")
+
+
+def _one_scan(env, world_points) -> dict:
+    """An observation at hover with the given world-frame returns (identity attitude)."""
+    obs, _ = env.reset(seed=0)
+    obs = dict(obs)
+    n = len(world_points)
+    points = np.zeros_like(obs["points"])
+    hits = np.zeros_like(obs["hits"])
+    points[:n] = np.asarray(world_points) - obs["position"]
+    hits[:n] = 1.0
+    obs["points"], obs["hits"] = points, hits
+    obs["attitude"] = np.array([1.0, 0.0, 0.0, 0.0], dtype=obs["attitude"].dtype)
+    return obs
+
+
+def test_sector_repulsion_pushes_once_per_sector_by_its_nearest_return():
+    env = UAVForestEnv()
+    spec = env.vehicle_spec
+    field = {"persistence_distance": 0.0, "vortex_gain": 0.0}
+    position = env.reset(seed=0)[0]["position"].astype(float)
+    # Three returns in one azimuth sector ahead (x), 0.5, 0.55 and 0.6 m from the centre.
+    ahead = [position + np.array([d, 0.0, 0.0]) for d in (0.5, 0.55, 0.6)]
+    sectors = make_policy("apf", spec, repulsion="sectors", **field)
+    sectors.reset(0)
+    push, closest = sectors._repulsion(_one_scan(env, ahead), position, np.array([1.0, 0, 0]))
+    p = sectors.episode_parameters
+    rho = 0.5 - spec.radius
+    khatib = p.repulsion_gain * (1.0 / rho - 1.0 / p.influence_distance) / rho**2
+    # The observation holds float32 points: agreement to float32 rounding.
+    assert closest == pytest.approx(rho, rel=1e-5)
+    assert push == pytest.approx([-khatib, 0.0, 0.0], rel=1e-5, abs=1e-6)
+    # The ring sum averages all three over the lidar's channels instead.
+    rings = make_policy("apf", spec, **field)
+    rings.reset(0)
+    summed, _ = rings._repulsion(_one_scan(env, ahead), position, np.array([1.0, 0, 0]))
+    expected = 0.0
+    for d in (0.5, 0.55, 0.6):
+        r = d - spec.radius
+        if r < p.influence_distance:
+            expected += p.repulsion_gain * (1.0 / r - 1.0 / p.influence_distance) / r**2
+    assert summed == pytest.approx([-expected / spec.lidar.channels, 0.0, 0.0], rel=1e-5, abs=1e-6)
+    # A return above pushes down (the field is 3D), in its own sector's share.
+    above = [position + np.array([0.05, 0.0, 0.5])]
+    down, _ = sectors._repulsion(_one_scan(env, above), position, np.array([1.0, 0, 0]))
+    assert down[2] < 0 and abs(down[2]) > abs(down[0])
+
+
+def test_an_unknown_repulsion_mode_is_refused():
+    with pytest.raises(ValueError, match="repulsion='ring' is invalid"):
+        make_policy("apf", UAVForestEnv().vehicle_spec, repulsion="ring")
