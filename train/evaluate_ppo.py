@@ -143,6 +143,19 @@ def training_env_card(hyperparameters: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def training_loss_card(hyperparameters: dict[str, Any]) -> dict[str, Any]:
+    """What the run's update minimised besides PPO's own loss, from its hyperparameters
+    (fields a summary lacks read as their defaults, so an older run shows none): the CAPS
+    smoothness terms on the policy mean (:mod:`train.caps`), or None when both weights
+    were 0."""
+    known = {f.name for f in dataclasses.fields(PpoHyperparameters)}
+    hp = PpoHyperparameters(**{k: v for k, v in hyperparameters.items() if k in known})
+    caps = None
+    if hp.caps_temporal > 0 or hp.caps_spatial > 0:
+        caps = {"temporal": hp.caps_temporal, "spatial": hp.caps_spatial, "sigma": hp.caps_sigma}
+    return {"ppo": "clipped surrogate + value + entropy (stable-baselines3)", "caps": caps}
+
+
 def _robustness_card(config: EnvConfig) -> dict[str, Any]:
     """The robustness options of ``config`` as JSON values (tuples as lists, as a card
     read back from its file has them)."""
@@ -175,6 +188,8 @@ def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:
         "env_steps_per_s": summary["env_steps_per_s"],
         "hyperparameters": summary["hyperparameters"],
         "training_env": training_env_card(summary["hyperparameters"]),
+        # The smoothness terms added to PPO's loss (CAPS), if any.
+        "training_loss": training_loss_card(summary["hyperparameters"]),
         # Every run the model descends from (each --init's run), first stage first.
         "training_chain": training_chain(run_dir),
         # How the checkpoint was picked (python -m train.select_checkpoint), on seeds

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from train.caps import check_caps_weights
 from uav_nav_gym.seeding import TRAINING
 
 VecEnvKind = Literal["batched", "dummy", "subproc"]
@@ -73,6 +74,15 @@ class PpoHyperparameters:
             ``scripts/train_ppo.sh``).
         reward_action_rate: action-rate weight of the training RewardConfig (default 0,
             the env's default; ``-w |a_t - a_(t-1)|^2``, :mod:`uav_nav_gym.rewards`).
+        caps_temporal, caps_spatial: weights of the CAPS smoothness terms (Mysore et al.
+            2021) added to the PPO loss (:class:`train.rollout.EncodedPPO`): the mean
+            Euclidean distance between the policy's mean actions (before the clip, in the
+            action space's [-1, 1] units) at consecutive steps of an episode, and at an
+            observation and its perturbation. 0 (the default) turns a term off; with both 0
+            the update is SB3's own, bit for bit. Not with the legacy pipeline.
+        caps_sigma: standard deviation of the spatial term's Gaussian perturbation of the
+            observation encoding (:class:`planners.ppo.features.ObservationEncoder`, whose
+            entries mostly lie in [-1, 1]); in (0, 1], default 0.05.
         robust_training: train under the robust training distribution
             (:func:`uav_nav_gym.config.robust_training_config`: wind, lidar faults,
             actuation delay and model mismatch, each drawn in half the episodes) instead of
@@ -117,6 +127,9 @@ class PpoHyperparameters:
     reward_speed: float = 2.0
     reward_energy: float = 0.0
     reward_action_rate: float = 0.0
+    caps_temporal: float = 0.0
+    caps_spatial: float = 0.0
+    caps_sigma: float = 0.05
     robust_training: bool = False
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
@@ -167,6 +180,7 @@ class PpoHyperparameters:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}={value!r} is invalid: expected a weight >= 0.")
+        check_caps_weights(self.caps_temporal, self.caps_spatial, self.caps_sigma)
         if not isinstance(self.robust_training, bool):
             raise ValueError(
                 f"robust_training={self.robust_training!r} is invalid: expected True or False."

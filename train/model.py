@@ -72,15 +72,27 @@ def build_model(
     tensorboard: str | None,
     legacy: bool = False,
 ) -> PPO:
-    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU).
+    """A fresh PPO on ``env`` with the hyperparameters ``hp`` (CPU), CAPS weights included.
 
     ``legacy``: the pipeline before issue 13 (SB3's ``PPO`` and its default per-tensor
     Adam loop) instead of :class:`train.rollout.EncodedPPO` (lean rollouts, fused Adam);
-    same hyperparameters, same math."""
+    same hyperparameters, same math; it has no CAPS terms (a ``ValueError`` if ``hp`` asks
+    for them)."""
     architecture = policy_kwargs(hp, config)
     extractor = architecture["features_extractor_kwargs"]
+    if legacy and (hp.caps_temporal > 0 or hp.caps_spatial > 0):
+        raise ValueError(
+            f"caps_temporal={hp.caps_temporal}, caps_spatial={hp.caps_spatial}: the CAPS terms "
+            "are part of EncodedPPO's update; drop --legacy-pipeline or set both to 0."
+        )
     # The pipeline before issue 13 ran its update on hp.torch_threads like its collection.
     threads = {} if legacy else {"update_threads": hp.update_threads}
+    if hp.caps_temporal > 0 or hp.caps_spatial > 0:  # else EncodedPPO's defaults: no terms
+        threads |= {
+            "caps_temporal": hp.caps_temporal,
+            "caps_spatial": hp.caps_spatial,
+            "caps_sigma": hp.caps_sigma,
+        }
     return algorithm(legacy)(
         LidarActorCriticPolicy,
         env,

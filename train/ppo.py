@@ -91,8 +91,10 @@ def train(
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint file.")
         model = algorithm(legacy).load(resume, env=vec_env, device="cpu", tensorboard_log=tb_dir)
         LOGGER.info("resumed from %s at %d steps", resume, model.num_timesteps)
-        if isinstance(model, EncodedPPO):  # this run's setting, not the checkpoint's
+        if isinstance(model, EncodedPPO):  # this run's settings, not the checkpoint's
             model.update_threads = hp.update_threads
+            model.caps_temporal, model.caps_spatial = hp.caps_temporal, hp.caps_spatial
+            model.caps_sigma = hp.caps_sigma
     else:
         model = build_model(hp, vec_env, config, tb_dir, legacy)
         if init is not None:
@@ -185,6 +187,21 @@ def _parser() -> argparse.ArgumentParser:
         help="action-rate weight of the training reward (default 0)",
     )
     parser.add_argument(
+        "--caps-temporal",
+        type=float,
+        help="CAPS temporal smoothness weight on the policy mean, in the PPO loss (default 0)",
+    )
+    parser.add_argument(
+        "--caps-spatial",
+        type=float,
+        help="CAPS spatial smoothness weight on the policy mean, in the PPO loss (default 0)",
+    )
+    parser.add_argument(
+        "--caps-sigma",
+        type=float,
+        help="CAPS spatial noise std on the observation encoding (default 0.05)",
+    )
+    parser.add_argument(
         "--robust-training",
         action="store_true",
         help="train under the robust training distribution (wind, faults, delay, mismatch)",
@@ -216,6 +233,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "reward_energy": args.reward_energy,
         "reward_speed": args.reward_speed,
         "reward_action_rate": args.reward_action_rate,
+        "caps_temporal": args.caps_temporal,
+        "caps_spatial": args.caps_spatial,
+        "caps_sigma": args.caps_sigma,
         "robust_training": True if args.robust_training else None,
         "learning_rate": args.learning_rate,
     }
@@ -223,6 +243,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         hp = preset(args.preset).replace(**{k: v for k, v in overrides.items() if v is not None})
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.legacy_pipeline and (hp.caps_temporal > 0 or hp.caps_spatial > 0):
+        print(
+            "error: --caps-temporal/--caps-spatial are part of EncodedPPO's update; drop "
+            "--legacy-pipeline (SB3's own PPO has no CAPS terms).",
+            file=sys.stderr,
+        )
         return 2
     command = "python -m train.ppo " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     _, summary = train(

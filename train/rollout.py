@@ -17,6 +17,23 @@ the same generator, and the truncation bootstrap evaluates each truncated env's 
 observation on its own as SB3 does, so with the same optimizer a run gives the parameters
 of SB3's collection bit for bit (``tests/test_rollout.py``). With any other vec env or
 buffer it falls back to SB3's ``collect_rollouts``.
+
+**CAPS** (Mysore et al. 2021, "Regularizing Action Policies for Smooth Control with
+Reinforcement Learning"): with ``caps_temporal`` or ``caps_spatial`` above 0 the update
+adds, to each minibatch's PPO loss, two penalties on the policy's *mean* action
+``mu(s)`` (the Gaussian's mean before the clip to [-1, 1], the action space's own units):
+
+- temporal: ``caps_temporal * mean_t ||mu(s_t) - mu(s_(t+1))||_2`` over the samples whose
+  next step (the same env's, from the rollout buffer) continues their episode;
+- spatial: ``caps_spatial * mean ||mu(s) - mu(s + n)||_2``, ``n ~ N(0, caps_sigma^2)`` on
+  each number of the observation's *encoding* (:class:`planners.ppo.features.
+  ObservationEncoder`: closeness in [0, 1], unit directions, velocities in 3 m/s units,
+  the position in half-extents of the flight volume), the policy's normalised input.
+
+The mean, not the sampled action: an env reward on the change of the clipped sample is
+escaped by pushing the mean beyond the bound, where the clip stops the noise
+(``docs/training.md``); the mean itself has no such exit. Both weights 0 (the default)
+runs SB3's own ``PPO.train``, unchanged.
 """
 
 from __future__ import annotations
@@ -27,13 +44,22 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 from torch.distributions import Distribution
+from torch.nn import functional
 
-from train.buffers import EncodedRolloutBuffer
+from train.buffers import EncodedRolloutBuffer, SuccessorSamples
+from train.caps import (
+    caps_spatial_distance,
+    caps_temporal_distance,
+    check_caps_weights,
+    mean_actions,
+)
 from uav_nav_gym.vec_env import BatchedVecEnv
 
 
@@ -83,6 +109,11 @@ class EncodedPPO(PPO):
     during collection and update (:func:`unchecked_distributions`).
 
     Args:
+        caps_temporal, caps_spatial: weights of CAPS's temporal and spatial smoothness
+            terms on the policy mean (module docstring); 0 (the default) turns a term off,
+            and with both 0 the update is SB3's own.
+        caps_sigma: standard deviation of the spatial term's noise on the observation
+            encoding (its units).
         update_threads: torch intra-op threads during the PPO update (``train``), restored
             afterwards; ``None`` leaves torch's setting alone. Collection's forward passes
             are 64-row batches that a second thread only slows down, but the update's
@@ -96,14 +127,32 @@ class EncodedPPO(PPO):
     current observations instead of the raw ``Dict`` batch.
     """
 
-    def __init__(self, *args: Any, update_threads: int | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        update_threads: int | None = None,
+        caps_temporal: float = 0.0,
+        caps_spatial: float = 0.0,
+        caps_sigma: float = 0.05,
+        **kwargs: Any,
+    ) -> None:
         if update_threads is not None and update_threads < 1:
             raise ValueError(
                 f"update_threads={update_threads} is invalid: expected a thread count >= 1, "
                 "or None to leave torch's setting alone."
             )
+        check_caps_weights(caps_temporal, caps_spatial, caps_sigma)
         self.update_threads = update_threads
+        self.caps_temporal = float(caps_temporal)
+        self.caps_spatial = float(caps_spatial)
+        self.caps_sigma = float(caps_sigma)
         super().__init__(*args, **kwargs)
+
+    @property
+    def caps(self) -> bool:
+        """Whether the update adds a CAPS term (either weight above 0)."""
+        # getattr: a model saved before the CAPS fields existed loads without them.
+        return getattr(self, "caps_temporal", 0.0) > 0 or getattr(self, "caps_spatial", 0.0) > 0
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -115,9 +164,133 @@ class EncodedPPO(PPO):
             torch.set_num_threads(self.update_threads)
         try:
             with unchecked_distributions():
-                super().train()
+                if self.caps:
+                    self._train_caps()
+                else:
+                    super().train()
         finally:
             torch.set_num_threads(threads)
+
+    def _train_caps(self) -> None:
+        """SB3's ``PPO.train`` (stable-baselines3 2.5-2.9, line for line) with the CAPS
+        terms of the module docstring added to each minibatch's loss, and their
+        unweighted distances logged as ``train/caps_temporal`` and ``train/caps_spatial``.
+        With both weights 0 it gives SB3's update bit for bit (``tests/test_caps.py``)."""
+        buffer = self.rollout_buffer
+        if not isinstance(buffer, EncodedRolloutBuffer):
+            raise RuntimeError(
+                "the CAPS terms need train.buffers.EncodedRolloutBuffer (the encoded "
+                f"observations and their successors); this PPO has {type(buffer).__name__}."
+            )
+        if not isinstance(self.action_space, spaces.Box):
+            raise RuntimeError("the CAPS terms need a continuous (Box) action space.")
+        buffer.successors = True
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        if self.clip_range_vf is not None:
+            clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
+        entropy_losses: list[float] = []
+        pg_losses: list[float] = []
+        value_losses: list[float] = []
+        clip_fractions: list[float] = []
+        temporal_distances: list[float] = []
+        spatial_distances: list[float] = []
+        continue_training = True
+        for _epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for rollout_data in buffer.get(self.batch_size):
+                assert isinstance(rollout_data, SuccessorSamples)
+                actions = rollout_data.actions
+                values, log_prob, entropy = self.policy.evaluate_actions(
+                    rollout_data.observations, actions
+                )
+                values = values.flatten()
+                advantages = rollout_data.advantages
+                if self.normalize_advantage and len(advantages) > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                ratio = torch.exp(log_prob - rollout_data.old_log_prob)
+                policy_loss_1 = advantages * ratio
+                policy_loss_2 = advantages * torch.clamp(ratio, 1 - clip_range, 1 + clip_range)
+                policy_loss = -torch.min(policy_loss_1, policy_loss_2).mean()
+                pg_losses.append(policy_loss.item())
+                clip_fraction = torch.mean((torch.abs(ratio - 1) > clip_range).float()).item()
+                clip_fractions.append(clip_fraction)
+                if self.clip_range_vf is None:
+                    values_pred = values
+                else:
+                    values_pred = rollout_data.old_values + torch.clamp(
+                        values - rollout_data.old_values, -clip_range_vf, clip_range_vf
+                    )
+                value_loss = functional.mse_loss(rollout_data.returns, values_pred)
+                value_losses.append(value_loss.item())
+                # No analytical entropy: approximated by the log-probabilities, as SB3 does.
+                entropy_loss = -torch.mean(-log_prob if entropy is None else entropy)
+                entropy_losses.append(entropy_loss.item())
+
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                caps = self._caps_loss(rollout_data, temporal_distances, spatial_distances)
+                if caps is not None:
+                    loss = loss + caps
+
+                with torch.no_grad():
+                    log_ratio = log_prob - rollout_data.old_log_prob
+                    approx_kl_div = torch.mean((torch.exp(log_ratio) - 1) - log_ratio).cpu().numpy()
+                    approx_kl_divs.append(approx_kl_div)
+                if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                    continue_training = False
+                    break
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+            self._n_updates += 1
+            if not continue_training:
+                break
+        explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
+        self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+        self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
+        self.logger.record("train/value_loss", np.mean(value_losses))
+        if temporal_distances:
+            self.logger.record("train/caps_temporal", np.mean(temporal_distances))
+        if spatial_distances:
+            self.logger.record("train/caps_spatial", np.mean(spatial_distances))
+        self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+        self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+        self.logger.record("train/loss", loss.item())
+        self.logger.record("train/explained_variance", explained_var)
+        if hasattr(self.policy, "log_std"):
+            self.logger.record("train/std", torch.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if self.clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def _caps_loss(
+        self,
+        samples: SuccessorSamples,
+        temporal_distances: list[float],
+        spatial_distances: list[float],
+    ) -> torch.Tensor | None:
+        """The minibatch's weighted CAPS terms (None when both weights are 0: nothing is
+        computed or drawn); appends each active term's unweighted distance for the log."""
+        temporal, spatial = self.caps_temporal, self.caps_spatial
+        terms: list[torch.Tensor] = []
+        if temporal <= 0 and spatial <= 0:
+            return None
+        mean = mean_actions(self.policy, samples.observations)
+        if temporal > 0:
+            next_mean = mean_actions(self.policy, samples.next_observations)
+            distance = caps_temporal_distance(mean, next_mean, samples.next_valid)
+            temporal_distances.append(distance.item())
+            terms.append(temporal * distance)
+        if spatial > 0:
+            noise = torch.randn_like(samples.observations)
+            noisy_mean = mean_actions(self.policy, samples.observations + self.caps_sigma * noise)
+            distance = caps_spatial_distance(mean, noisy_mean)
+            spatial_distances.append(distance.item())
+            terms.append(spatial * distance)
+        return torch.stack(terms).sum()
 
     def collect_rollouts(
         self,
@@ -210,6 +383,7 @@ class EncodedPPO(PPO):
         with torch.no_grad():
             values = self._values(encoded)
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
+        rollout_buffer.set_final(encoded, dones)  # the last step's successors (CAPS)
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
