@@ -14,7 +14,12 @@ from gymnasium import spaces
 
 import train.ppo
 from train.buffers import EncodedRolloutBuffer, SuccessorSamples
-from train.caps import caps_spatial_distance, caps_temporal_distance, mean_actions
+from train.caps import (
+    caps_spatial_distance,
+    caps_temporal_distance,
+    mean_actions,
+    spatial_noise_mask,
+)
 from train.evaluate_ppo import training_loss_card
 from train.hyperparameters import PpoHyperparameters, preset
 from train.model import build_model
@@ -92,6 +97,7 @@ def test_caps_loss_is_the_weighted_sum_of_both_terms_computed_by_hand():
         loss = model._caps_loss(samples, temporal, spatial)
     torch.manual_seed(3)  # the same noise, drawn again
     noise = torch.randn(6, 106)
+    noise[:, -1] = 0.0  # the commanded speed, the encoding's last entry, is not perturbed
     with torch.no_grad():
         mean = policy(observations, deterministic=True)[0].numpy()
         after = policy(following, deterministic=True)[0].numpy()
@@ -104,6 +110,16 @@ def test_caps_loss_is_the_weighted_sum_of_both_terms_computed_by_hand():
     assert float(loss) == pytest.approx(expected, rel=1e-5)
     model.caps_temporal = model.caps_spatial = 0.0
     assert model._caps_loss(samples, [], []) is None  # nothing computed, nothing drawn
+
+
+def test_the_spatial_noise_spares_the_commanded_speed_only():
+    model = _tiny_model()
+    encoder = model.rollout_buffer.encoder
+    assert encoder.speed_input and encoder.size == 106
+    mask = spatial_noise_mask(encoder)
+    assert mask[:-1].eq(1).all() and mask[-1] == 0
+    without = type("Encoder", (), {"size": 105, "speed_input": False})()
+    assert spatial_noise_mask(without).eq(1).all()
 
 
 # The successors --------------------------------------------------------------------------

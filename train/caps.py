@@ -7,7 +7,9 @@ the sampling noise and the clip to the action bounds (the action space's [-1, 1]
 - temporal: ``mean_t ||mu(s_t) - mu(s_(t+1))||_2`` over consecutive steps of an episode
   (:func:`caps_temporal_distance`);
 - spatial: ``mean ||mu(s) - mu(s~)||_2`` with ``s~ = s + n``, ``n ~ N(0, sigma^2)`` on
-  each number of the observation's encoding (:func:`caps_spatial_distance`).
+  each number of the observation's encoding (:func:`caps_spatial_distance`) but the
+  commanded speed (:func:`spatial_noise_mask`): that is the task, not a measurement, and a
+  policy must answer a different command with a different action.
 
 Euclidean distances, not squared, as in the paper: the gradient does not vanish as a
 change becomes small. :class:`train.rollout.EncodedPPO` adds them, weighted, to each
@@ -46,6 +48,16 @@ def check_caps_weights(temporal: float, spatial: float, sigma: float) -> None:
             "deviation in (0, 1], in units of the observation encoding (whose entries mostly "
             "lie in [-1, 1]; 0.05 perturbs a 3 m/s-scaled velocity by 0.15 m/s)."
         )
+
+
+def spatial_noise_mask(encoder: Any) -> torch.Tensor:
+    """(size,) float32: 1 for each entry of ``encoder``'s encoding
+    (:class:`planners.ppo.features.ObservationEncoder`) the spatial term perturbs, 0 for the
+    commanded speed (the last entry, when the encoding has it)."""
+    mask = torch.ones(encoder.size, dtype=torch.float32)
+    if encoder.speed_input:
+        mask[-1] = 0.0
+    return mask
 
 
 def mean_actions(policy: Any, observations: torch.Tensor) -> torch.Tensor:

@@ -28,7 +28,8 @@ adds, to each minibatch's PPO loss, two penalties on the policy's *mean* action
 - spatial: ``caps_spatial * mean ||mu(s) - mu(s + n)||_2``, ``n ~ N(0, caps_sigma^2)`` on
   each number of the observation's *encoding* (:class:`planners.ppo.features.
   ObservationEncoder`: closeness in [0, 1], unit directions, velocities in 3 m/s units,
-  the position in half-extents of the flight volume), the policy's normalised input.
+  the position in half-extents of the flight volume), the policy's normalised input, but
+  the commanded speed (a command, not a measurement: :func:`train.caps.spatial_noise_mask`).
 
 The mean, not the sampled action: an env reward on the change of the clipped sample is
 escaped by pushing the mean beyond the bound, where the clip stops the noise
@@ -59,6 +60,7 @@ from train.caps import (
     caps_temporal_distance,
     check_caps_weights,
     mean_actions,
+    spatial_noise_mask,
 )
 from uav_nav_gym.vec_env import BatchedVecEnv
 
@@ -266,6 +268,13 @@ class EncodedPPO(PPO):
         if self.clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
 
+    def _caps_noise_mask(self) -> torch.Tensor:
+        """:func:`train.caps.spatial_noise_mask` of the buffer's encoder (the commanded
+        speed is not perturbed)."""
+        buffer = self.rollout_buffer
+        assert isinstance(buffer, EncodedRolloutBuffer)
+        return spatial_noise_mask(buffer.encoder)
+
     def _caps_loss(
         self,
         samples: SuccessorSamples,
@@ -285,7 +294,7 @@ class EncodedPPO(PPO):
             temporal_distances.append(distance.item())
             terms.append(temporal * distance)
         if spatial > 0:
-            noise = torch.randn_like(samples.observations)
+            noise = torch.randn_like(samples.observations) * self._caps_noise_mask()
             noisy_mean = mean_actions(self.policy, samples.observations + self.caps_sigma * noise)
             distance = caps_spatial_distance(mean, noisy_mean)
             spatial_distances.append(distance.item())
