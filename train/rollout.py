@@ -174,10 +174,11 @@ class EncodedPPO(PPO):
             torch.set_num_threads(threads)
 
     def _train_caps(self) -> None:
-        """SB3's ``PPO.train`` (stable-baselines3 2.5-2.9, line for line) with the CAPS
-        terms of the module docstring added to each minibatch's loss, and their
-        unweighted distances logged as ``train/caps_temporal`` and ``train/caps_spatial``.
-        With both weights 0 it gives SB3's update bit for bit (``tests/test_caps.py``)."""
+        """SB3's ``PPO.train`` (copied from stable-baselines3 2.9, statement for
+        statement) with the CAPS terms of the module docstring added to each minibatch's
+        loss, and their unweighted distances logged as ``train/caps_temporal`` and
+        ``train/caps_spatial``. With both weights 0 it gives the installed SB3's update
+        bit for bit (``tests/test_caps.py`` checks it, so a change upstream shows there)."""
         buffer = self.rollout_buffer
         if not isinstance(buffer, EncodedRolloutBuffer):
             raise RuntimeError(
