@@ -122,6 +122,25 @@ def test_the_spatial_noise_spares_the_commanded_speed_only():
     assert spatial_noise_mask(without).eq(1).all()
 
 
+def test_spare_velocity_leaves_exactly_the_entries_the_velocity_moves():
+    model = _tiny_model()
+    encoder = model.rollout_buffer.encoder
+    # The independent answer: which entries change when only the velocity changes.
+    observation = {key: space.sample()[None] for key, space in encoder_space(model).items()}
+    observation["attitude"] = np.array([[1.0, 0.0, 0.0, 0.0]], dtype=np.float32)
+    observation["velocity"] = np.array([[0.3, -0.2, 0.1]], dtype=np.float32)  # within the clip
+    moved = observation | {"velocity": observation["velocity"] + np.float32(0.7)}
+    changed = encoder.encode(moved)[0] != encoder.encode(observation)[0]
+    mask = spatial_noise_mask(encoder, spare_velocity=True)
+    assert changed.sum() == 3
+    assert (mask[torch.from_numpy(changed)] == 0).all()
+    assert mask[-1] == 0 and mask.eq(1).sum() == encoder.size - 4
+
+
+def encoder_space(model: EncodedPPO) -> dict:
+    return dict(model.observation_space.spaces)
+
+
 # The successors --------------------------------------------------------------------------
 
 
@@ -254,6 +273,7 @@ def test_a_large_temporal_weight_cuts_the_means_step_to_step_change(tmp_path):
         ({"caps_sigma": 0.0}, r"caps_sigma=0.0 is invalid: expected .* in \(0, 1\]"),
         ({"caps_sigma": 1.5}, "caps_sigma=1.5 is invalid"),
         ({"caps_sigma": "0.1"}, "caps_sigma='0.1' is invalid"),
+        ({"caps_spare_velocity": 1}, "caps_spare_velocity=1 is invalid: expected True or False"),
     ],
 )
 def test_bad_caps_values_are_refused(changes, message):
@@ -287,15 +307,20 @@ def test_the_command_line_sets_the_caps_fields():
     assert (args.caps_temporal, args.caps_spatial, args.caps_sigma) == (0.5, 0.25, 0.1)
     args = _parser().parse_args([])
     assert (args.caps_temporal, args.caps_spatial, args.caps_sigma) == (None, None, None)
+    assert not args.caps_spare_velocity
+    assert _parser().parse_args(["--caps-spare-velocity"]).caps_spare_velocity
     assert (SMOKE.caps_temporal, SMOKE.caps_spatial, SMOKE.caps_sigma) == (0.0, 0.0, 0.05)
 
 
 def test_the_model_has_the_hyperparameters_caps_weights_and_the_card_records_them():
-    hp = SMOKE.replace(caps_temporal=0.5, caps_spatial=0.25, caps_sigma=0.1)
+    hp = SMOKE.replace(
+        caps_temporal=0.5, caps_spatial=0.25, caps_sigma=0.1, caps_spare_velocity=True
+    )
     model = _tiny_model(hp)
     assert (model.caps_temporal, model.caps_spatial, model.caps_sigma) == (0.5, 0.25, 0.1)
+    assert model.caps_spare_velocity and model._caps_noise_mask().eq(0).sum() == 4
     card = training_loss_card(hp.as_dict())
-    assert card["caps"] == {"temporal": 0.5, "spatial": 0.25, "sigma": 0.1}
+    assert card["caps"] == {"temporal": 0.5, "spatial": 0.25, "sigma": 0.1, "spare_velocity": True}
     assert training_loss_card(SMOKE.as_dict())["caps"] is None
     # A summary written before the CAPS fields existed (the shipped v3's) reads as none.
     old = {k: v for k, v in SMOKE.as_dict().items() if not k.startswith("caps_")}

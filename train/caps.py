@@ -9,7 +9,9 @@ the sampling noise and the clip to the action bounds (the action space's [-1, 1]
 - spatial: ``mean ||mu(s) - mu(s~)||_2`` with ``s~ = s + n``, ``n ~ N(0, sigma^2)`` on
   each number of the observation's encoding (:func:`caps_spatial_distance`) but the
   commanded speed (:func:`spatial_noise_mask`): that is the task, not a measurement, and a
-  policy must answer a different command with a different action.
+  policy must answer a different command with a different action. Optionally the velocity
+  is spared too (``spare_velocity``): a term that bounds the mean's gain on the velocity
+  also bounds how hard the policy can lean into a steady wind it sees only as drift.
 
 Euclidean distances, not squared, as in the paper: the gradient does not vanish as a
 change becomes small. :class:`train.rollout.EncodedPPO` adds them, weighted, to each
@@ -22,6 +24,8 @@ import math
 from typing import Any
 
 import torch
+
+from planners.ppo.features import VELOCITY_ENTRIES
 
 
 def check_caps_weights(temporal: float, spatial: float, sigma: float) -> None:
@@ -50,13 +54,17 @@ def check_caps_weights(temporal: float, spatial: float, sigma: float) -> None:
         )
 
 
-def spatial_noise_mask(encoder: Any) -> torch.Tensor:
+def spatial_noise_mask(encoder: Any, spare_velocity: bool = False) -> torch.Tensor:
     """(size,) float32: 1 for each entry of ``encoder``'s encoding
     (:class:`planners.ppo.features.ObservationEncoder`) the spatial term perturbs, 0 for the
-    commanded speed (the last entry, when the encoding has it)."""
+    commanded speed (the last entry, when the encoding has it) and, with
+    ``spare_velocity``, for the three velocity entries."""
     mask = torch.ones(encoder.size, dtype=torch.float32)
     if encoder.speed_input:
         mask[-1] = 0.0
+    if spare_velocity:
+        state = mask[encoder.azimuth_bins :]
+        state[VELOCITY_ENTRIES] = 0.0
     return mask
 
 

@@ -152,7 +152,12 @@ def training_loss_card(hyperparameters: dict[str, Any]) -> dict[str, Any]:
     hp = PpoHyperparameters(**{k: v for k, v in hyperparameters.items() if k in known})
     caps = None
     if hp.caps_temporal > 0 or hp.caps_spatial > 0:
-        caps = {"temporal": hp.caps_temporal, "spatial": hp.caps_spatial, "sigma": hp.caps_sigma}
+        caps = {
+            "temporal": hp.caps_temporal,
+            "spatial": hp.caps_spatial,
+            "sigma": hp.caps_sigma,
+            "spare_velocity": hp.caps_spare_velocity,
+        }
     return {"ppo": "clipped surrogate + value + entropy (stable-baselines3)", "caps": caps}
 
 

@@ -83,6 +83,10 @@ class PpoHyperparameters:
         caps_sigma: standard deviation of the spatial term's Gaussian perturbation of the
             observation encoding (:class:`planners.ppo.features.ObservationEncoder`, whose
             entries mostly lie in [-1, 1]); in (0, 1], default 0.05.
+        caps_spare_velocity: the spatial term leaves the three velocity entries of the
+            encoding unperturbed too (default False: only the commanded speed is spared).
+            A spatial term on the velocity bounds the mean's gain on it, and a pilot that
+            sees a steady wind only through its drift needs that gain to lean into it.
         robust_training: train under the robust training distribution
             (:func:`uav_nav_gym.config.robust_training_config`: wind, lidar faults,
             actuation delay and model mismatch, each drawn in half the episodes) instead of
@@ -130,6 +134,7 @@ class PpoHyperparameters:
     caps_temporal: float = 0.0
     caps_spatial: float = 0.0
     caps_sigma: float = 0.05
+    caps_spare_velocity: bool = False
     robust_training: bool = False
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
@@ -181,6 +186,11 @@ class PpoHyperparameters:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}={value!r} is invalid: expected a weight >= 0.")
         check_caps_weights(self.caps_temporal, self.caps_spatial, self.caps_sigma)
+        if not isinstance(self.caps_spare_velocity, bool):
+            raise ValueError(
+                f"caps_spare_velocity={self.caps_spare_velocity!r} is invalid: expected True "
+                "or False."
+            )
         if not isinstance(self.robust_training, bool):
             raise ValueError(
                 f"robust_training={self.robust_training!r} is invalid: expected True or False."

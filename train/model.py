@@ -92,6 +92,7 @@ def build_model(
             "caps_temporal": hp.caps_temporal,
             "caps_spatial": hp.caps_spatial,
             "caps_sigma": hp.caps_sigma,
+            "caps_spare_velocity": hp.caps_spare_velocity,
         }
     return algorithm(legacy)(
         LidarActorCriticPolicy,

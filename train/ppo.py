@@ -95,6 +95,7 @@ def train(
             model.update_threads = hp.update_threads
             model.caps_temporal, model.caps_spatial = hp.caps_temporal, hp.caps_spatial
             model.caps_sigma = hp.caps_sigma
+            model.caps_spare_velocity = hp.caps_spare_velocity
     else:
         model = build_model(hp, vec_env, config, tb_dir, legacy)
         if init is not None:
@@ -202,6 +203,11 @@ def _parser() -> argparse.ArgumentParser:
         help="CAPS spatial noise std on the observation encoding (default 0.05)",
     )
     parser.add_argument(
+        "--caps-spare-velocity",
+        action="store_true",
+        help="the CAPS spatial noise leaves the velocity inputs alone (default: perturbed)",
+    )
+    parser.add_argument(
         "--robust-training",
         action="store_true",
         help="train under the robust training distribution (wind, faults, delay, mismatch)",
@@ -236,6 +242,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "caps_temporal": args.caps_temporal,
         "caps_spatial": args.caps_spatial,
         "caps_sigma": args.caps_sigma,
+        "caps_spare_velocity": True if args.caps_spare_velocity else None,
         "robust_training": True if args.robust_training else None,
         "learning_rate": args.learning_rate,
     }

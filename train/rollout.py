@@ -116,6 +116,8 @@ class EncodedPPO(PPO):
             and with both 0 the update is SB3's own.
         caps_sigma: standard deviation of the spatial term's noise on the observation
             encoding (its units).
+        caps_spare_velocity: the spatial term does not perturb the velocity entries
+            (:func:`train.caps.spatial_noise_mask`).
         update_threads: torch intra-op threads during the PPO update (``train``), restored
             afterwards; ``None`` leaves torch's setting alone. Collection's forward passes
             are 64-row batches that a second thread only slows down, but the update's
@@ -136,6 +138,7 @@ class EncodedPPO(PPO):
         caps_temporal: float = 0.0,
         caps_spatial: float = 0.0,
         caps_sigma: float = 0.05,
+        caps_spare_velocity: bool = False,
         **kwargs: Any,
     ) -> None:
         if update_threads is not None and update_threads < 1:
@@ -148,6 +151,7 @@ class EncodedPPO(PPO):
         self.caps_temporal = float(caps_temporal)
         self.caps_spatial = float(caps_spatial)
         self.caps_sigma = float(caps_sigma)
+        self.caps_spare_velocity = bool(caps_spare_velocity)
         super().__init__(*args, **kwargs)
 
     @property
@@ -271,10 +275,11 @@ class EncodedPPO(PPO):
 
     def _caps_noise_mask(self) -> torch.Tensor:
         """:func:`train.caps.spatial_noise_mask` of the buffer's encoder (the commanded
-        speed is not perturbed)."""
+        speed is not perturbed, nor the velocity with ``caps_spare_velocity``)."""
         buffer = self.rollout_buffer
         assert isinstance(buffer, EncodedRolloutBuffer)
-        return spatial_noise_mask(buffer.encoder)
+        # getattr: a model saved before the field existed loads without it.
+        return spatial_noise_mask(buffer.encoder, getattr(self, "caps_spare_velocity", False))
 
     def _caps_loss(
         self,

@@ -48,6 +48,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 STATE_INPUTS = 15
+# Where the yaw-frame velocity sits in the state part (after goal direction and distance).
+VELOCITY_ENTRIES = slice(4, 7)
 GOAL_DISTANCE_SCALE = 10.0  # m; distances beyond this all read as "far"
 VELOCITY_SCALE = 3.0  # m/s; about twice the cruise speed of the classical planners
 VELOCITY_CLIP = 3.0  # in VELOCITY_SCALE units
