@@ -44,8 +44,8 @@ __all__ = [
     "make_scene",
     "ray_shape",
     "ray_terrain",
+    "terrain_grid",
     "terrain_height",
-    "terrain_of",
 ]
 
 # A ray starting within this distance of a surface, or inside a shape, ranges 0 [m].
@@ -221,11 +221,10 @@ def _ray_triangle(ray, p, q, s, t_max):
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_cell(ray, t_max, h, corner, cell, i, j):
+def _ray_cell(ray, t_max, h, x_lo, y_lo, cell, i, j):
     """The first hit in [0, t_max] on cell (i, j)'s two triangles (heights ``h``, vertex
     (0, 0) at (x_lo, y_lo)), split along the diagonal from vertex (i, j) to (i + 1, j + 1);
     inf if none."""
-    x_lo, y_lo = corner
     x0 = x_lo + i * cell
     y0 = y_lo + j * cell
     x1, y1 = x0 + cell, y0 + cell
@@ -254,19 +253,20 @@ def _cell_triangles(scene, i, j):
 
 
 @numba.njit(cache=True, inline="always")
-def ray_terrain(ray, t_max, terrain):
+def ray_terrain(ray, t_max, heights, cell_top, grid):
     """First t in [0, t_max] at which the ray ``(ox, oy, oz, dx, dy, dz)`` (|d| = 1) meets
-    the terrain; inf if none. ``terrain`` is the tuple ``(heights, cell_top, terrain_span,
-    origin, cell)`` of a :class:`Scene`'s fields (:func:`terrain_of`: reading them out of
-    the Scene per call costs more than a ray that misses). Visits the cells under the
+    the terrain; inf if none. ``heights`` and ``cell_top`` are a :class:`Scene`'s,
+    ``grid`` the tuple of floats ``(x_lo, y_lo, cell, low, high)`` (:func:`terrain_grid`:
+    its origin, cell and the band of heights a ray must enter). The arrays come as
+    arguments, not in a tuple: unpacking a tuple of arrays per ray costs reference counts
+    (~30 ns a ray in numba 0.68), more than a ray that misses. Visits the cells under the
     ray's ground track in the order the ray crosses them (2D DDA) and stops at the first
     cell with a hit."""
     ox, oy, oz, dx, dy, dz = ray
-    heights, cell_top, terrain_span, origin, cell = terrain
+    x_lo, y_lo, cell, low, high = grid
     nx, ny = cell_top.shape
     if nx == 0:
         return math.inf
-    x_lo, y_lo = origin[0], origin[1]
     x_hi, y_hi = x_lo + nx * cell, y_lo + ny * cell
     # The part of the ray whose ground track lies over the grid (slabs in x and y).
     t0, t1 = 0.0, t_max
@@ -286,7 +286,6 @@ def ray_terrain(ray, t_max, terrain):
         t1 = min(t1, max(ta, tb))
     # ... and whose height lies within the terrain's band: above its highest vertex the ray
     # is clear, and by its lowest one it has met the surface.
-    low, high = terrain_span[0], terrain_span[1]
     if dz < 0.0:
         t0 = max(t0, (high - oz) / dz)
         t1 = min(t1, (low - oz) / dz + 1e-9)
@@ -318,7 +317,7 @@ def ray_terrain(ray, t_max, terrain):
         # The ray's height over this cell spans its heights at t_enter and t_leave.
         z_low = oz + dz * (t_leave if dz < 0.0 else t_enter)
         if z_low <= cell_top[i, j]:
-            hit = _ray_cell(ray, t_max, heights, origin, cell, i, j)
+            hit = _ray_cell(ray, t_max, heights, x_lo, y_lo, cell, i, j)
             if hit < math.inf:
                 return hit
         if t_leave >= t1:
@@ -363,25 +362,23 @@ def cast(origin, directions, max_range, scene):
             near[count] = k
             count += 1
     out = np.empty(directions.shape[0])
-    terrain = terrain_of(scene)
-    shapes = (bounds, capsules)
+    heights, cell_top, grid = scene.heights, scene.cell_top, terrain_grid(scene)
     for index in range(directions.shape[0]):
         ray = (ox, oy, oz, directions[index, 0], directions[index, 1], directions[index, 2])
-        best = ray_terrain(ray, max_range, terrain)
+        best = ray_terrain(ray, max_range, heights, cell_top, grid)
         for n in range(count):
-            best = min(best, ray_shape(ray, shapes, near[n], best))
+            best = min(best, ray_shape(ray, bounds, capsules, near[n], best))
         out[index] = min(best, max_range)
     return out
 
 
 @numba.njit(cache=True, inline="always")
-def ray_shape(ray, shapes, k, best):
+def ray_shape(ray, bounds, capsules, k, best):
     """The ray ``(ox, oy, oz, dx, dy, dz)``'s first entry into shape ``k`` (a row of a
-    scene's ``bounds``: its capsules, then its spheres), ``shapes`` the tuple ``(bounds,
-    capsules)`` of the scene's arrays (reading them out of the Scene per call costs more
-    than the test); inf when its bounding sphere is missed or met beyond ``best``."""
+    scene's ``bounds``: its capsules, then its spheres; ``bounds`` and ``capsules`` the
+    scene's arrays, passed as themselves for the reason :func:`ray_terrain` gives); inf
+    when its bounding sphere is missed or met beyond ``best``."""
     ox, oy, oz, dx, dy, dz = ray
-    bounds, capsules = shapes
     r = bounds[k, 3]
     cx, cy, cz = bounds[k, 0] - ox, bounds[k, 1] - oy, bounds[k, 2] - oz
     along = cx * dx + cy * dy + cz * dz
@@ -394,9 +391,11 @@ def ray_shape(ray, shapes, k, best):
 
 
 @numba.njit(cache=True)
-def terrain_of(scene):
-    """The tuple of ``scene``'s terrain fields :func:`ray_terrain` takes."""
-    return scene.heights, scene.cell_top, scene.terrain_span, scene.origin, scene.cell
+def terrain_grid(scene):
+    """The tuple of floats ``(x_lo, y_lo, cell, low, high)`` :func:`ray_terrain` takes:
+    ``scene``'s terrain origin [m], cell size [m] and lowest and highest vertex [m]."""
+    span = scene.terrain_span
+    return scene.origin[0], scene.origin[1], scene.cell, span[0], span[1]
 
 
 @numba.njit(cache=True)

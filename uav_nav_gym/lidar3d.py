@@ -40,7 +40,7 @@ import numba
 import numpy as np
 
 from uav_nav_gym.config import LidarConfig
-from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain, terrain_of
+from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain
 from uav_nav_gym.sensors import add_clutter, apply_noise, beam_directions
 
 __all__ = ["Beams", "beams", "scan3d", "scan3d_into", "scan_ranges", "world_directions"]
@@ -85,15 +85,14 @@ def _world_soa(rotation: np.ndarray, body_directions: np.ndarray) -> np.ndarray:
     """(3, N) float64 the beams in the world frame, one row per axis (rows stream and
     vectorise; rows of (N, 3) do not)."""
     n = body_directions.shape[0]
-    bx = np.ascontiguousarray(body_directions[:, 0])
-    by = np.ascontiguousarray(body_directions[:, 1])
-    bz = np.ascontiguousarray(body_directions[:, 2])
     world = np.empty((3, n))
     for c in range(3):
         r0, r1, r2 = rotation[c, 0], rotation[c, 1], rotation[c, 2]
         row = world[c]
         for i in range(n):
-            row[i] = r0 * bx[i] + r1 * by[i] + r2 * bz[i]
+            row[i] = r0 * body_directions[i, 0] + r1 * body_directions[i, 1] + (
+                r2 * body_directions[i, 2]
+            )
     return world
 
 
@@ -105,19 +104,16 @@ def world_directions(rotation: np.ndarray, body_directions: np.ndarray) -> np.nd
 
 
 @numba.njit(cache=True, inline="always")
-def _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best):
-    """Range against shape ``k`` (of ``shapes`` = (bounds, capsules)) every beam, once
-    (``stamp``), whose direction may pass through ``ball`` = (cx, cy, cz, radius) (world
-    frame; a part of shape ``k``): the beams of the ``rings`` = (elevations, bins) within
-    the ball's angular radius of its centre's elevation, and the azimuth bins within the
-    cap's azimuth spread, ``asin(sin alpha / cos e)``."""
-    cx, cy, cz, radius = ball
-    elevations, bins = rings
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    wx, wy, wz = cx - ox, cy - oy, cz - oz
+def _window(offset, radius, rotation, rings):
+    """The beams whose direction may pass through the ball of ``radius`` [m] whose centre
+    lies at ``offset`` = (wx, wy, wz) from the lidar (world frame): ``(first_ring,
+    last_ring, first_bin, count)``, the rings within the ball's angular radius of its
+    centre's elevation and, in each, ``count`` azimuth bins from ``first_bin`` (wrapped)
+    within the cap's azimuth spread ``asin(sin alpha / cos e)``; count 0 for none.
+    ``rings`` = (lowest elevation [rad], ring spacing [rad], channels, bins)."""
+    wx, wy, wz = offset
+    lowest, spacing, channels, bins = rings
     dist = math.sqrt(wx * wx + wy * wy + wz * wz)
-    channels = elevations.shape[0]
-    dx, dy, dz = world[0], world[1], world[2]
     first_ring, last_ring, first, count = 0, channels - 1, 0, bins
     if dist > radius * (1.0 + 1e-9) + 1e-12:  # else the lidar is inside: every beam
         # The centre's direction in the body frame (the rotation transposed).
@@ -128,27 +124,18 @@ def _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best):
         elevation = math.asin(max(min(uz / dist, 1.0), -1.0))
         if channels > 1:
             # The rings are evenly spaced: floor and ceil widen the run.
-            spacing = (elevations[channels - 1] - elevations[0]) / (channels - 1)
-            low = elevation - alpha - elevations[0]
+            low = elevation - alpha - lowest
             first_ring = max(math.floor(low / spacing), 0)
             last_ring = min(math.ceil((low + 2.0 * alpha) / spacing), channels - 1)
         elif abs(elevation) > alpha:
-            return
+            return 0, -1, 0, 0
         if abs(elevation) + alpha < 0.5 * math.pi:  # else the cap holds a pole
             spread = math.asin(min(math.sin(alpha) / math.cos(elevation), 1.0)) + _WINDOW_MARGIN
             azimuth = math.atan2(uy, ux)
             step = 2.0 * math.pi / bins
             first = math.ceil((azimuth - spread) / step)
             count = min(math.floor((azimuth + spread) / step) - first + 1, bins)
-    for ch in range(first_ring, last_ring + 1):
-        row = ch * bins
-        for m in range(count):
-            ray = row + (first + m) % bins
-            if stamp[ray] != k:
-                stamp[ray] = k
-                t = ray_shape((ox, oy, oz, dx[ray], dy[ray], dz[ray]), shapes, k, best[ray])
-                if t < best[ray]:
-                    best[ray] = t
+    return first_ring, last_ring, first, count
 
 
 @numba.njit(cache=True)
@@ -192,7 +179,8 @@ def scan_ranges(
     Shapes are visited nearest first (by the near side of their bounding sphere), so a
     farther shape's beams are mostly rejected by one comparison (met beyond the range
     found); a capsule's window is the union of the windows of its pieces of at most
-    ``_PIECE`` m (a long trunk's bounding sphere would cover half the field of view).
+    ``_PIECE`` m (a long trunk's bounding sphere would cover half the field of view), a
+    sphere's is its own. Each beam is ranged against a shape once (``stamp``).
 
     Args:
         origin: (3,) the lidar's position, world frame [m]; rotation: (3, 3) world from
@@ -200,6 +188,7 @@ def scan_ranges(
             cast_range: how far to look [m]; scene: the shapes and terrain.
     """
     world = _world_soa(rotation, body_directions)
+    dx, dy, dz = world[0], world[1], world[2]
     n_rays = world.shape[1]
     best = np.full(n_rays, np.inf)
     stamp = np.full(n_rays, -1, dtype=np.int64)
@@ -220,30 +209,45 @@ def scan_ranges(
             gap[count] = dist - bounds[k, 3]
             count += 1
     order = np.argsort(gap[:count])
-    shapes = (bounds, capsules)
-    rings = (elevations, bins)
+    channels = elevations.shape[0]
+    spacing = (elevations[channels - 1] - elevations[0]) / (channels - 1) if channels > 1 else 0.0
+    rings = (elevations[0], spacing, channels, bins)
     for n in range(count):
         k = near[order[n]]
-        if k >= n_caps:
-            ball = (bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3])
-            _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best)
-            continue
-        ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
-        ex, ey, ez = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
-        length = math.sqrt(ex * ex + ey * ey + ez * ez)
-        pieces = max(1, math.ceil(length / _PIECE))
-        radius = 0.5 * length / pieces + capsules[k, 6]
+        # The pieces whose balls cover the shape: a sphere whole, a capsule's axis cut
+        # into pieces of at most _PIECE with its radius added.
+        cx, cy, cz, radius = bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3]
+        ax = ay = az = ex = ey = ez = 0.0
+        pieces = 1
+        if k < n_caps:
+            ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
+            ex, ey, ez = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
+            length = math.sqrt(ex * ex + ey * ey + ez * ez)
+            pieces = max(1, math.ceil(length / _PIECE))
+            radius = 0.5 * length / pieces + capsules[k, 6]
         for p in range(pieces):
-            f = (p + 0.5) / pieces
-            ball = (ax + f * ex, ay + f * ey, az + f * ez, radius)
-            _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best)
-    heights, cell_top, _, corner, cell = terrain_of(scene)
+            if k < n_caps:
+                f = (p + 0.5) / pieces
+                cx, cy, cz = ax + f * ex, ay + f * ey, az + f * ez
+            offset = (cx - ox, cy - oy, cz - oz)
+            first_ring, last_ring, first, width = _window(offset, radius, rotation, rings)
+            for ch in range(first_ring, last_ring + 1):
+                row = ch * bins
+                for m in range(width):
+                    ray = row + (first + m) % bins
+                    if stamp[ray] != k:
+                        stamp[ray] = k
+                        t = ray_shape(
+                            (ox, oy, oz, dx[ray], dy[ray], dz[ray]), bounds, capsules, k, best[ray]
+                        )
+                        if t < best[ray]:
+                            best[ray] = t
     span = _local_span(origin, cast_range, scene)
-    terrain = (heights, cell_top, span, corner, cell)
-    dx, dy, dz = world[0], world[1], world[2]
+    grid = (scene.origin[0], scene.origin[1], scene.cell, span[0], span[1])
+    heights, cell_top = scene.heights, scene.cell_top
     for ray in range(n_rays):
         reach = min(best[ray], cast_range)
-        t = ray_terrain((ox, oy, oz, dx[ray], dy[ray], dz[ray]), reach, terrain)
+        t = ray_terrain((ox, oy, oz, dx[ray], dy[ray], dz[ray]), reach, heights, cell_top, grid)
         if t < best[ray]:
             best[ray] = t
     return best
