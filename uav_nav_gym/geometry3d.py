@@ -267,6 +267,11 @@ def ray_terrain(ray, t_max, heights, cell_top, grid):
     nx, ny = cell_top.shape
     if nx == 0:
         return math.inf
+    # Above the highest vertex at both ends of [0, t_max], the ray is above it throughout
+    # (its height is linear in t): most beams of a scan are, and this costs a multiply
+    # where the slabs below cost four divisions (the margin covers rounding).
+    if oz > high + 1e-9 and oz + dz * t_max > high + 1e-9:
+        return math.inf
     x_hi, y_hi = x_lo + nx * cell, y_lo + ny * cell
     # The part of the ray whose ground track lies over the grid (slabs in x and y).
     t0, t1 = 0.0, t_max

@@ -231,10 +231,13 @@ def scan_ranges(
                 cx, cy, cz = ax + f * ex, ay + f * ey, az + f * ez
             offset = (cx - ox, cy - oy, cz - oz)
             first_ring, last_ring, first, width = _window(offset, radius, rotation, rings)
+            first %= bins  # once per window: an integer division per beam costs more
             for ch in range(first_ring, last_ring + 1):
                 row = ch * bins
-                for m in range(width):
-                    ray = row + (first + m) % bins
+                column = first
+                for _ in range(width):
+                    ray = row + column
+                    column = column + 1 if column + 1 < bins else 0
                     if stamp[ray] != k:
                         stamp[ray] = k
                         t = ray_shape(
