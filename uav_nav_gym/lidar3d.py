@@ -104,16 +104,20 @@ def world_directions(rotation: np.ndarray, body_directions: np.ndarray) -> np.nd
 
 
 @numba.njit(cache=True, inline="always")
-def _window(offset, radius, rotation, rings):
+def _window(offset, radius, rotation, rings, cast_range):
     """The beams whose direction may pass through the ball of ``radius`` [m] whose centre
-    lies at ``offset`` = (wx, wy, wz) from the lidar (world frame): ``(first_ring,
-    last_ring, first_bin, count)``, the rings within the ball's angular radius of its
-    centre's elevation and, in each, ``count`` azimuth bins from ``first_bin`` (wrapped)
-    within the cap's azimuth spread ``asin(sin alpha / cos e)``; count 0 for none.
-    ``rings`` = (lowest elevation [rad], ring spacing [rad], channels, bins)."""
+    lies at ``offset`` = (wx, wy, wz) from the lidar (world frame) within ``cast_range``
+    [m]: ``(first_ring, last_ring, first_bin, count)``, the rings within the ball's angular
+    radius of its centre's elevation and, in each, ``count`` azimuth bins from
+    ``first_bin`` (wrapped) within the cap's azimuth spread ``asin(sin alpha / cos e)``;
+    count 0 for none (a ball beyond the range, above or below the rings: found before the
+    azimuth's trigonometry). ``rings`` = (lowest elevation [rad], ring spacing [rad],
+    channels, bins)."""
     wx, wy, wz = offset
     lowest, spacing, channels, bins = rings
     dist = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if dist - radius > cast_range:
+        return 0, -1, 0, 0
     first_ring, last_ring, first, count = 0, channels - 1, 0, bins
     if dist > radius * (1.0 + 1e-9) + 1e-12:  # else the lidar is inside: every beam
         # The centre's direction in the body frame (the rotation transposed).
@@ -127,6 +131,8 @@ def _window(offset, radius, rotation, rings):
             low = elevation - alpha - lowest
             first_ring = max(math.floor(low / spacing), 0)
             last_ring = min(math.ceil((low + 2.0 * alpha) / spacing), channels - 1)
+            if first_ring > last_ring:
+                return 0, -1, 0, 0
         elif abs(elevation) > alpha:
             return 0, -1, 0, 0
         if abs(elevation) + alpha < 0.5 * math.pi:  # else the cap holds a pole
@@ -229,15 +235,28 @@ def scan_ranges(
             if k < n_caps:
                 f = (p + 0.5) / pieces
                 cx, cy, cz = ax + f * ex, ay + f * ey, az + f * ez
-            offset = (cx - ox, cy - oy, cz - oz)
-            first_ring, last_ring, first, width = _window(offset, radius, rotation, rings)
+            wx, wy, wz = cx - ox, cy - oy, cz - oz
+            window = _window((wx, wy, wz), radius, rotation, rings, cast_range)
+            first_ring, last_ring, first, width = window
             first %= bins  # once per window: an integer division per beam costs more
+            # A beam that misses this piece's ball (or meets it beyond the range found)
+            # cannot first enter the shape here; it is left unstamped, so another piece's
+            # ball it does meet still tests it (the balls cover the shape; the margin
+            # covers rounding).
+            margin = radius * (1.0 + 1e-9) + 1e-9
+            margin2 = margin * margin
+            ww = wx * wx + wy * wy + wz * wz
             for ch in range(first_ring, last_ring + 1):
                 row = ch * bins
                 column = first
                 for _ in range(width):
                     ray = row + column
                     column = column + 1 if column + 1 < bins else 0
+                    along = wx * dx[ray] + wy * dy[ray] + wz * dz[ray]
+                    if ww - along * along > margin2 or along + margin < 0.0:
+                        continue
+                    if along - margin > best[ray]:
+                        continue
                     if stamp[ray] != k:
                         stamp[ray] = k
                         t = ray_shape(
