@@ -44,6 +44,7 @@ __all__ = [
     "make_scene",
     "ray_shape",
     "ray_terrain",
+    "shape_of",
     "terrain_grid",
     "terrain_height",
 ]
@@ -148,16 +149,15 @@ def _ray_sphere(ray, cx, cy, cz, r):
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_capsule(ray, capsules, k):
-    """First t >= 0 at which the ray o + t d (|d| = 1) enters capsule row ``k``.
+def _ray_capsule(ray, capsule):
+    """First t >= 0 at which the ray o + t d (|d| = 1) enters ``capsule``, a capsule row
+    as a tuple of seven floats.
 
     The capsule is the union of its two end balls and the finite cylinder between them,
     so its first entry is the earliest first entry of the three parts; an entry into the
     finite cylinder through one of its flat ends lies inside that end's ball, which the
     ray entered first, so only the cylinder's curved side needs a test."""
-    ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
-    ex, ey, ez = capsules[k, 3], capsules[k, 4], capsules[k, 5]
-    r = capsules[k, 6]
+    ax, ay, az, ex, ey, ez, r = capsule
     ox, oy, oz, dx, dy, dz = ray
     best = min(_ray_sphere(ray, ax, ay, az, r), _ray_sphere(ray, ex, ey, ez, r))
     if best == _INSIDE:
@@ -221,14 +221,14 @@ def _ray_triangle(ray, p, q, s, t_max):
 
 
 @numba.njit(cache=True, inline="always")
-def _ray_cell(ray, t_max, h, x_lo, y_lo, cell, i, j):
-    """The first hit in [0, t_max] on cell (i, j)'s two triangles (heights ``h``, vertex
-    (0, 0) at (x_lo, y_lo)), split along the diagonal from vertex (i, j) to (i + 1, j + 1);
-    inf if none."""
-    x0 = x_lo + i * cell
-    y0 = y_lo + j * cell
+def _ray_cell(ray, t_max, x0, y0, cell, corners):
+    """The first hit in [0, t_max] on the two triangles of the cell whose vertex (i, j)
+    lies at (x0, y0), ``corners`` its heights ``(h00, h10, h11, h01)`` at vertices (i, j),
+    (i + 1, j), (i + 1, j + 1), (i, j + 1), split along the diagonal from (i, j) to
+    (i + 1, j + 1); inf if none. Floats in: an array passed into an inlined function in a
+    loop costs reference counts per call."""
     x1, y1 = x0 + cell, y0 + cell
-    h00, h10, h11, h01 = h[i, j], h[i + 1, j], h[i + 1, j + 1], h[i, j + 1]
+    h00, h10, h11, h01 = corners
     return min(
         _ray_triangle(ray, (x0, y0, h00), (x1, y0, h10), (x1, y1, h11), t_max),
         _ray_triangle(ray, (x0, y0, h00), (x1, y1, h11), (x0, y1, h01), t_max),
@@ -322,7 +322,13 @@ def ray_terrain(ray, t_max, heights, cell_top, grid):
         # The ray's height over this cell spans its heights at t_enter and t_leave.
         z_low = oz + dz * (t_leave if dz < 0.0 else t_enter)
         if z_low <= cell_top[i, j]:
-            hit = _ray_cell(ray, t_max, heights, x_lo, y_lo, cell, i, j)
+            corners = (
+                heights[i, j],
+                heights[i + 1, j],
+                heights[i + 1, j + 1],
+                heights[i, j + 1],
+            )
+            hit = _ray_cell(ray, t_max, x_lo + i * cell, y_lo + j * cell, cell, corners)
             if hit < math.inf:
                 return hit
         if t_leave >= t1:
@@ -372,27 +378,49 @@ def cast(origin, directions, max_range, scene):
         ray = (ox, oy, oz, directions[index, 0], directions[index, 1], directions[index, 2])
         best = ray_terrain(ray, max_range, heights, cell_top, grid)
         for n in range(count):
-            best = min(best, ray_shape(ray, bounds, capsules, near[n], best))
+            ball, capsule, is_capsule = shape_of(bounds, capsules, near[n])
+            best = min(best, ray_shape(ray, ball, capsule, is_capsule, best))
         out[index] = min(best, max_range)
     return out
 
 
 @numba.njit(cache=True, inline="always")
-def ray_shape(ray, bounds, capsules, k, best):
-    """The ray ``(ox, oy, oz, dx, dy, dz)``'s first entry into shape ``k`` (a row of a
-    scene's ``bounds``: its capsules, then its spheres; ``bounds`` and ``capsules`` the
-    scene's arrays, passed as themselves for the reason :func:`ray_terrain` gives); inf
-    when its bounding sphere is missed or met beyond ``best``."""
+def shape_of(bounds, capsules, k):
+    """Shape ``k`` of a scene (a row of its ``bounds``: its capsules, then its spheres) as
+    :func:`ray_shape` takes it: ``(ball, capsule, is_capsule)``, its bounding sphere
+    ``(x, y, z, radius)`` [m], its capsule row as seven floats (zeros for a sphere) and
+    whether it is a capsule. Read once per shape, so the per-beam test takes floats only
+    (an array passed into an inlined function in a loop costs reference counts per call)."""
+    ball = (bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3])
+    if k < capsules.shape[0]:
+        capsule = (
+            capsules[k, 0],
+            capsules[k, 1],
+            capsules[k, 2],
+            capsules[k, 3],
+            capsules[k, 4],
+            capsules[k, 5],
+            capsules[k, 6],
+        )
+        return ball, capsule, True
+    return ball, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), False
+
+
+@numba.njit(cache=True, inline="always")
+def ray_shape(ray, ball, capsule, is_capsule, best):
+    """The ray ``(ox, oy, oz, dx, dy, dz)``'s first entry into a shape given as
+    :func:`shape_of` gives it (a sphere is its own bounding ``ball``); inf when its
+    bounding sphere is missed or met beyond ``best``."""
     ox, oy, oz, dx, dy, dz = ray
-    r = bounds[k, 3]
-    cx, cy, cz = bounds[k, 0] - ox, bounds[k, 1] - oy, bounds[k, 2] - oz
+    bx, by, bz, r = ball
+    cx, cy, cz = bx - ox, by - oy, bz - oz
     along = cx * dx + cy * dy + cz * dz
     off2 = cx * cx + cy * cy + cz * cz - along * along
     if off2 > r * r or along + r < 0.0 or along - r > best:
         return math.inf
-    if k < capsules.shape[0]:
-        return _ray_capsule(ray, capsules, k)
-    return _ray_sphere(ray, bounds[k, 0], bounds[k, 1], bounds[k, 2], r)
+    if is_capsule:
+        return _ray_capsule(ray, capsule)
+    return _ray_sphere(ray, bx, by, bz, r)
 
 
 @numba.njit(cache=True)

@@ -40,7 +40,7 @@ import numba
 import numpy as np
 
 from uav_nav_gym.config import LidarConfig
-from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain
+from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain, shape_of
 from uav_nav_gym.sensors import add_clutter, apply_noise, beam_directions
 
 __all__ = ["Beams", "beams", "scan3d", "scan3d_into", "scan_ranges", "world_directions"]
@@ -107,7 +107,9 @@ def world_directions(rotation: np.ndarray, body_directions: np.ndarray) -> np.nd
 def _window(offset, radius, rotation, rings, cast_range):
     """The beams whose direction may pass through the ball of ``radius`` [m] whose centre
     lies at ``offset`` = (wx, wy, wz) from the lidar (world frame) within ``cast_range``
-    [m]: ``(first_ring, last_ring, first_bin, count)``, the rings within the ball's angular
+    [m] (``rotation``: world from body, its nine entries row by row as floats, since an
+    array passed into an inlined function costs reference counts per call): ``(first_ring,
+    last_ring, first_bin, count)``, the rings within the ball's angular
     radius of its centre's elevation and, in each, ``count`` azimuth bins from
     ``first_bin`` (wrapped) within the cap's azimuth spread ``asin(sin alpha / cos e)``;
     count 0 for none (a ball beyond the range, above or below the rings: found before the
@@ -121,9 +123,10 @@ def _window(offset, radius, rotation, rings, cast_range):
     first_ring, last_ring, first, count = 0, channels - 1, 0, bins
     if dist > radius * (1.0 + 1e-9) + 1e-12:  # else the lidar is inside: every beam
         # The centre's direction in the body frame (the rotation transposed).
-        ux = rotation[0, 0] * wx + rotation[1, 0] * wy + rotation[2, 0] * wz
-        uy = rotation[0, 1] * wx + rotation[1, 1] * wy + rotation[2, 1] * wz
-        uz = rotation[0, 2] * wx + rotation[1, 2] * wy + rotation[2, 2] * wz
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation
+        ux = r00 * wx + r10 * wy + r20 * wz
+        uy = r01 * wx + r11 * wy + r21 * wz
+        uz = r02 * wx + r12 * wy + r22 * wz
         alpha = math.asin(min(radius / dist, 1.0)) + _WINDOW_MARGIN
         elevation = math.asin(max(min(uz / dist, 1.0), -1.0))
         if channels > 1:
@@ -218,8 +221,20 @@ def scan_ranges(
     channels = elevations.shape[0]
     spacing = (elevations[channels - 1] - elevations[0]) / (channels - 1) if channels > 1 else 0.0
     rings = (elevations[0], spacing, channels, bins)
+    rot = (
+        rotation[0, 0],
+        rotation[0, 1],
+        rotation[0, 2],
+        rotation[1, 0],
+        rotation[1, 1],
+        rotation[1, 2],
+        rotation[2, 0],
+        rotation[2, 1],
+        rotation[2, 2],
+    )
     for n in range(count):
         k = near[order[n]]
+        shape = shape_of(bounds, capsules, k)
         # The pieces whose balls cover the shape: a sphere whole, a capsule's axis cut
         # into pieces of at most _PIECE with its radius added.
         cx, cy, cz, radius = bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3]
@@ -236,7 +251,7 @@ def scan_ranges(
                 f = (p + 0.5) / pieces
                 cx, cy, cz = ax + f * ex, ay + f * ey, az + f * ez
             wx, wy, wz = cx - ox, cy - oy, cz - oz
-            window = _window((wx, wy, wz), radius, rotation, rings, cast_range)
+            window = _window((wx, wy, wz), radius, rot, rings, cast_range)
             first_ring, last_ring, first, width = window
             first %= bins  # once per window: an integer division per beam costs more
             # A beam that misses this piece's ball (or meets it beyond the range found)
@@ -259,16 +274,20 @@ def scan_ranges(
                         continue
                     if stamp[ray] != k:
                         stamp[ray] = k
-                        t = ray_shape(
-                            (ox, oy, oz, dx[ray], dy[ray], dz[ray]), bounds, capsules, k, best[ray]
-                        )
+                        ray_ = (ox, oy, oz, dx[ray], dy[ray], dz[ray])
+                        t = ray_shape(ray_, shape[0], shape[1], shape[2], best[ray])
                         if t < best[ray]:
                             best[ray] = t
     span = _local_span(origin, cast_range, scene)
     grid = (scene.origin[0], scene.origin[1], scene.cell, span[0], span[1])
     heights, cell_top = scene.heights, scene.cell_top
+    high = grid[4] + 1e-9
     for ray in range(n_rays):
         reach = min(best[ray], cast_range)
+        # ray_terrain's own first test, here: most beams stay above the terrain, and a
+        # call with arrays costs more than the test.
+        if oz > high and oz + dz[ray] * reach > high:
+            continue
         t = ray_terrain((ox, oy, oz, dx[ray], dy[ray], dz[ray]), reach, heights, cell_top, grid)
         if t < best[ray]:
             best[ray] = t
