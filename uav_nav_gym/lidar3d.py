@@ -11,9 +11,10 @@ within range; no return reads ``max_range`` with hit 0, as in the 2D world.
 
 **Exact, and the same as** :func:`uav_nav_gym.geometry3d.cast`: every beam's range is the
 minimum over the same closed-form intersectors ``cast`` runs, on the same world-frame
-directions (:func:`world_directions`), so the ranges are bit-identical to
-``cast(position, world_directions(rotation, body_directions), max_range, scene)``
-(``tests/test_env3d.py`` checks it, and checks both against a marched reference).
+directions (:func:`world_directions`), so the ranges, capped at ``max_range``, are
+bit-identical to ``cast(position, world_directions(rotation, body_directions),
+max_range, scene)`` (``tests/test_env3d.py`` and ``tests/test_lidar3d.py`` check it, the
+first also against a marched reference).
 
 **Why not** ``cast`` **itself.** ``cast`` tests every beam against every shape within
 range (a bounding-sphere test each): 2,880 beams times the hundred-odd shapes within 5 m
@@ -26,9 +27,19 @@ azimuth is within ``acos((cos alpha - sin phi sin e) / (cos phi cos e))`` of a. 
 that is one contiguous run of azimuth bins (wrapped), found in closed form; a lidar
 inside the bounding sphere visits every beam. A beam outside the window cannot meet the
 shape, so nothing is lost: the window is widened by ``_WINDOW_MARGIN`` rad against
-rounding. The terrain is ranged per beam afterwards with its DDA
-(``geometry3d._ray_terrain``), stopped at the nearest shape already found (a later hit
-cannot be the first).
+rounding. A capsule piece beyond the range or above or below the rings has no window
+(found before the azimuth's trigonometry), and a beam of a piece's window that misses
+the piece's own ball is not tested there (it cannot first enter the shape in that piece;
+another piece's ball holds its entry, and its window holds the beam). The terrain is
+ranged per beam afterwards with its DDA (:func:`uav_nav_gym.geometry3d.ray_terrain`),
+stopped at the nearest shape already found (a later hit cannot be the first); a beam
+above the scan's local terrain band at both ends skips it with one multiply.
+
+**Cost** (issue 25: the 3D env at >= 50% of the 2D env's steps/s; ``benchmarks/bench_env.py
+--only-world3d``). The per-beam intersectors take floats only: in numba 0.68 an array
+handed to an inlined function inside a loop costs atomic reference counts per call,
+which cost more than a beam that misses. The ranges are unchanged by every cull above
+(``tests/test_lidar3d.py``: bit for bit against ``cast`` on 24 random scenes).
 """
 
 from __future__ import annotations
@@ -90,9 +101,8 @@ def _world_soa(rotation: np.ndarray, body_directions: np.ndarray) -> np.ndarray:
         r0, r1, r2 = rotation[c, 0], rotation[c, 1], rotation[c, 2]
         row = world[c]
         for i in range(n):
-            row[i] = r0 * body_directions[i, 0] + r1 * body_directions[i, 1] + (
-                r2 * body_directions[i, 2]
-            )
+            bx, by, bz = body_directions[i, 0], body_directions[i, 1], body_directions[i, 2]
+            row[i] = r0 * bx + r1 * by + r2 * bz
     return world
 
 
@@ -183,7 +193,8 @@ def scan_ranges(
     scene: Scene,
 ) -> np.ndarray:
     """(N,) float64 distance along each beam to its first surface within ``cast_range``
-    [m], ``inf`` where there is none; 0 for a beam from inside a shape.
+    [m]; ``inf`` or a value above ``cast_range`` where there is none (a shape met beyond
+    the range may or may not be reported); 0 for a beam from inside a shape.
 
     Shapes are visited nearest first (by the near side of their bounding sphere), so a
     farther shape's beams are mostly rejected by one comparison (met beyond the range
