@@ -11,9 +11,10 @@ within range; no return reads ``max_range`` with hit 0, as in the 2D world.
 
 **Exact, and the same as** :func:`uav_nav_gym.geometry3d.cast`: every beam's range is the
 minimum over the same closed-form intersectors ``cast`` runs, on the same world-frame
-directions (:func:`world_directions`), so the ranges are bit-identical to
-``cast(position, world_directions(rotation, body_directions), max_range, scene)``
-(``tests/test_env3d.py`` checks it, and checks both against a marched reference).
+directions (:func:`world_directions`), so the ranges, capped at ``max_range``, are
+bit-identical to ``cast(position, world_directions(rotation, body_directions),
+max_range, scene)`` (``tests/test_env3d.py`` and ``tests/test_lidar3d.py`` check it, the
+first also against a marched reference).
 
 **Why not** ``cast`` **itself.** ``cast`` tests every beam against every shape within
 range (a bounding-sphere test each): 2,880 beams times the hundred-odd shapes within 5 m
@@ -26,9 +27,19 @@ azimuth is within ``acos((cos alpha - sin phi sin e) / (cos phi cos e))`` of a. 
 that is one contiguous run of azimuth bins (wrapped), found in closed form; a lidar
 inside the bounding sphere visits every beam. A beam outside the window cannot meet the
 shape, so nothing is lost: the window is widened by ``_WINDOW_MARGIN`` rad against
-rounding. The terrain is ranged per beam afterwards with its DDA
-(``geometry3d._ray_terrain``), stopped at the nearest shape already found (a later hit
-cannot be the first).
+rounding. A capsule piece beyond the range or above or below the rings has no window
+(found before the azimuth's trigonometry), and a beam of a piece's window that misses
+the piece's own ball is not tested there (it cannot first enter the shape in that piece;
+another piece's ball holds its entry, and its window holds the beam). The terrain is
+ranged per beam afterwards with its DDA (:func:`uav_nav_gym.geometry3d.ray_terrain`),
+stopped at the nearest shape already found (a later hit cannot be the first); a beam
+above the scan's local terrain band at both ends skips it with one multiply.
+
+**Cost** (issue 25: the 3D env at >= 50% of the 2D env's steps/s; ``benchmarks/bench_env.py
+--only-world3d``). The per-beam intersectors take floats only: in numba 0.68 an array
+handed to an inlined function inside a loop costs atomic reference counts per call,
+which cost more than a beam that misses. The ranges are unchanged by every cull above
+(``tests/test_lidar3d.py``: bit for bit against ``cast`` on 24 random scenes).
 """
 
 from __future__ import annotations
@@ -40,7 +51,7 @@ import numba
 import numpy as np
 
 from uav_nav_gym.config import LidarConfig
-from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain, terrain_of
+from uav_nav_gym.geometry3d import Scene, ray_shape, ray_terrain, shape_of
 from uav_nav_gym.sensors import add_clutter, apply_noise, beam_directions
 
 __all__ = ["Beams", "beams", "scan3d", "scan3d_into", "scan_ranges", "world_directions"]
@@ -85,15 +96,13 @@ def _world_soa(rotation: np.ndarray, body_directions: np.ndarray) -> np.ndarray:
     """(3, N) float64 the beams in the world frame, one row per axis (rows stream and
     vectorise; rows of (N, 3) do not)."""
     n = body_directions.shape[0]
-    bx = np.ascontiguousarray(body_directions[:, 0])
-    by = np.ascontiguousarray(body_directions[:, 1])
-    bz = np.ascontiguousarray(body_directions[:, 2])
     world = np.empty((3, n))
     for c in range(3):
         r0, r1, r2 = rotation[c, 0], rotation[c, 1], rotation[c, 2]
         row = world[c]
         for i in range(n):
-            row[i] = r0 * bx[i] + r1 * by[i] + r2 * bz[i]
+            bx, by, bz = body_directions[i, 0], body_directions[i, 1], body_directions[i, 2]
+            row[i] = r0 * bx + r1 * by + r2 * bz
     return world
 
 
@@ -105,50 +114,47 @@ def world_directions(rotation: np.ndarray, body_directions: np.ndarray) -> np.nd
 
 
 @numba.njit(cache=True, inline="always")
-def _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best):
-    """Range against shape ``k`` (of ``shapes`` = (bounds, capsules)) every beam, once
-    (``stamp``), whose direction may pass through ``ball`` = (cx, cy, cz, radius) (world
-    frame; a part of shape ``k``): the beams of the ``rings`` = (elevations, bins) within
-    the ball's angular radius of its centre's elevation, and the azimuth bins within the
-    cap's azimuth spread, ``asin(sin alpha / cos e)``."""
-    cx, cy, cz, radius = ball
-    elevations, bins = rings
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    wx, wy, wz = cx - ox, cy - oy, cz - oz
+def _window(offset, radius, rotation, rings, cast_range):
+    """The beams whose direction may pass through the ball of ``radius`` [m] whose centre
+    lies at ``offset`` = (wx, wy, wz) from the lidar (world frame) within ``cast_range``
+    [m] (``rotation``: world from body, its nine entries row by row as floats, since an
+    array passed into an inlined function costs reference counts per call): ``(first_ring,
+    last_ring, first_bin, count)``, the rings within the ball's angular
+    radius of its centre's elevation and, in each, ``count`` azimuth bins from
+    ``first_bin`` (wrapped) within the cap's azimuth spread ``asin(sin alpha / cos e)``;
+    count 0 for none (a ball beyond the range, above or below the rings: found before the
+    azimuth's trigonometry). ``rings`` = (lowest elevation [rad], ring spacing [rad],
+    channels, bins)."""
+    wx, wy, wz = offset
+    lowest, spacing, channels, bins = rings
     dist = math.sqrt(wx * wx + wy * wy + wz * wz)
-    channels = elevations.shape[0]
-    dx, dy, dz = world[0], world[1], world[2]
+    if dist - radius > cast_range:
+        return 0, -1, 0, 0
     first_ring, last_ring, first, count = 0, channels - 1, 0, bins
     if dist > radius * (1.0 + 1e-9) + 1e-12:  # else the lidar is inside: every beam
         # The centre's direction in the body frame (the rotation transposed).
-        ux = rotation[0, 0] * wx + rotation[1, 0] * wy + rotation[2, 0] * wz
-        uy = rotation[0, 1] * wx + rotation[1, 1] * wy + rotation[2, 1] * wz
-        uz = rotation[0, 2] * wx + rotation[1, 2] * wy + rotation[2, 2] * wz
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation
+        ux = r00 * wx + r10 * wy + r20 * wz
+        uy = r01 * wx + r11 * wy + r21 * wz
+        uz = r02 * wx + r12 * wy + r22 * wz
         alpha = math.asin(min(radius / dist, 1.0)) + _WINDOW_MARGIN
         elevation = math.asin(max(min(uz / dist, 1.0), -1.0))
         if channels > 1:
             # The rings are evenly spaced: floor and ceil widen the run.
-            spacing = (elevations[channels - 1] - elevations[0]) / (channels - 1)
-            low = elevation - alpha - elevations[0]
+            low = elevation - alpha - lowest
             first_ring = max(math.floor(low / spacing), 0)
             last_ring = min(math.ceil((low + 2.0 * alpha) / spacing), channels - 1)
+            if first_ring > last_ring:
+                return 0, -1, 0, 0
         elif abs(elevation) > alpha:
-            return
+            return 0, -1, 0, 0
         if abs(elevation) + alpha < 0.5 * math.pi:  # else the cap holds a pole
             spread = math.asin(min(math.sin(alpha) / math.cos(elevation), 1.0)) + _WINDOW_MARGIN
             azimuth = math.atan2(uy, ux)
             step = 2.0 * math.pi / bins
             first = math.ceil((azimuth - spread) / step)
             count = min(math.floor((azimuth + spread) / step) - first + 1, bins)
-    for ch in range(first_ring, last_ring + 1):
-        row = ch * bins
-        for m in range(count):
-            ray = row + (first + m) % bins
-            if stamp[ray] != k:
-                stamp[ray] = k
-                t = ray_shape((ox, oy, oz, dx[ray], dy[ray], dz[ray]), shapes, k, best[ray])
-                if t < best[ray]:
-                    best[ray] = t
+    return first_ring, last_ring, first, count
 
 
 @numba.njit(cache=True)
@@ -187,12 +193,14 @@ def scan_ranges(
     scene: Scene,
 ) -> np.ndarray:
     """(N,) float64 distance along each beam to its first surface within ``cast_range``
-    [m], ``inf`` where there is none; 0 for a beam from inside a shape.
+    [m]; ``inf`` or a value above ``cast_range`` where there is none (a shape met beyond
+    the range may or may not be reported); 0 for a beam from inside a shape.
 
     Shapes are visited nearest first (by the near side of their bounding sphere), so a
     farther shape's beams are mostly rejected by one comparison (met beyond the range
     found); a capsule's window is the union of the windows of its pieces of at most
-    ``_PIECE`` m (a long trunk's bounding sphere would cover half the field of view).
+    ``_PIECE`` m (a long trunk's bounding sphere would cover half the field of view), a
+    sphere's is its own. Each beam is ranged against a shape once (``stamp``).
 
     Args:
         origin: (3,) the lidar's position, world frame [m]; rotation: (3, 3) world from
@@ -200,6 +208,7 @@ def scan_ranges(
             cast_range: how far to look [m]; scene: the shapes and terrain.
     """
     world = _world_soa(rotation, body_directions)
+    dx, dy, dz = world[0], world[1], world[2]
     n_rays = world.shape[1]
     best = np.full(n_rays, np.inf)
     stamp = np.full(n_rays, -1, dtype=np.int64)
@@ -220,30 +229,77 @@ def scan_ranges(
             gap[count] = dist - bounds[k, 3]
             count += 1
     order = np.argsort(gap[:count])
-    shapes = (bounds, capsules)
-    rings = (elevations, bins)
+    channels = elevations.shape[0]
+    spacing = (elevations[channels - 1] - elevations[0]) / (channels - 1) if channels > 1 else 0.0
+    rings = (elevations[0], spacing, channels, bins)
+    rot = (
+        rotation[0, 0],
+        rotation[0, 1],
+        rotation[0, 2],
+        rotation[1, 0],
+        rotation[1, 1],
+        rotation[1, 2],
+        rotation[2, 0],
+        rotation[2, 1],
+        rotation[2, 2],
+    )
     for n in range(count):
         k = near[order[n]]
-        if k >= n_caps:
-            ball = (bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3])
-            _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best)
-            continue
-        ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
-        ex, ey, ez = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
-        length = math.sqrt(ex * ex + ey * ey + ez * ez)
-        pieces = max(1, math.ceil(length / _PIECE))
-        radius = 0.5 * length / pieces + capsules[k, 6]
+        shape = shape_of(bounds, capsules, k)
+        # The pieces whose balls cover the shape: a sphere whole, a capsule's axis cut
+        # into pieces of at most _PIECE with its radius added.
+        cx, cy, cz, radius = bounds[k, 0], bounds[k, 1], bounds[k, 2], bounds[k, 3]
+        ax = ay = az = ex = ey = ez = 0.0
+        pieces = 1
+        if k < n_caps:
+            ax, ay, az = capsules[k, 0], capsules[k, 1], capsules[k, 2]
+            ex, ey, ez = capsules[k, 3] - ax, capsules[k, 4] - ay, capsules[k, 5] - az
+            length = math.sqrt(ex * ex + ey * ey + ez * ez)
+            pieces = max(1, math.ceil(length / _PIECE))
+            radius = 0.5 * length / pieces + capsules[k, 6]
         for p in range(pieces):
-            f = (p + 0.5) / pieces
-            ball = (ax + f * ex, ay + f * ey, az + f * ez, radius)
-            _visit_window(origin, rotation, world, shapes, k, ball, rings, stamp, best)
-    heights, cell_top, _, corner, cell = terrain_of(scene)
+            if k < n_caps:
+                f = (p + 0.5) / pieces
+                cx, cy, cz = ax + f * ex, ay + f * ey, az + f * ez
+            wx, wy, wz = cx - ox, cy - oy, cz - oz
+            window = _window((wx, wy, wz), radius, rot, rings, cast_range)
+            first_ring, last_ring, first, width = window
+            first %= bins  # once per window: an integer division per beam costs more
+            # A beam that misses this piece's ball (or meets it beyond the range found)
+            # cannot first enter the shape here; it is left unstamped, so another piece's
+            # ball it does meet still tests it (the balls cover the shape; the margin
+            # covers rounding).
+            margin = radius * (1.0 + 1e-9) + 1e-9
+            margin2 = margin * margin
+            ww = wx * wx + wy * wy + wz * wz
+            for ch in range(first_ring, last_ring + 1):
+                row = ch * bins
+                column = first
+                for _ in range(width):
+                    ray = row + column
+                    column = column + 1 if column + 1 < bins else 0
+                    along = wx * dx[ray] + wy * dy[ray] + wz * dz[ray]
+                    if ww - along * along > margin2 or along + margin < 0.0:
+                        continue
+                    if along - margin > best[ray]:
+                        continue
+                    if stamp[ray] != k:
+                        stamp[ray] = k
+                        ray_ = (ox, oy, oz, dx[ray], dy[ray], dz[ray])
+                        t = ray_shape(ray_, shape[0], shape[1], shape[2], best[ray])
+                        if t < best[ray]:
+                            best[ray] = t
     span = _local_span(origin, cast_range, scene)
-    terrain = (heights, cell_top, span, corner, cell)
-    dx, dy, dz = world[0], world[1], world[2]
+    grid = (scene.origin[0], scene.origin[1], scene.cell, span[0], span[1])
+    heights, cell_top = scene.heights, scene.cell_top
+    high = grid[4] + 1e-9
     for ray in range(n_rays):
         reach = min(best[ray], cast_range)
-        t = ray_terrain((ox, oy, oz, dx[ray], dy[ray], dz[ray]), reach, terrain)
+        # ray_terrain's own first test, here: most beams stay above the terrain, and a
+        # call with arrays costs more than the test.
+        if oz > high and oz + dz[ray] * reach > high:
+            continue
+        t = ray_terrain((ox, oy, oz, dx[ray], dy[ray], dz[ray]), reach, heights, cell_top, grid)
         if t < best[ray]:
             best[ray] = t
     return best
