@@ -34,25 +34,68 @@ from planners.base import Observation
 from planners.mpc.policy import MpcPolicy
 from uav_nav_gym.spec import VehicleSpec
 
-__all__ = ["OraclePilot", "trunk_surface_points"]
+__all__ = ["OraclePilot", "PrivilegedMapPilot", "check_start_goal", "trunk_surface_points"]
 
 
-class OraclePilot(MpcPolicy):
-    """The MPC flying on the true forest's map instead of its lidar map (privileged)."""
+class PrivilegedMapPilot(MpcPolicy):
+    """The MPC whose map is filled once from ground truth instead of its lidar (privileged).
 
-    name = "oracle"
+    The hook shared by the oracles of both worlds: after ``reset``, the evaluation hands
+    the episode's true world to the subclass's setter, which stores it with
+    :meth:`_give_truth`; on the first ``act`` :meth:`_map_points` returns
+    :meth:`_truth_points` (points on the true shapes, in the MPC's own grid) and nothing
+    afterwards, so the lidar is ignored. Acting before the world was given raises
+    ``RuntimeError`` naming the setter (:attr:`_setter_hint`).
+    """
+
     privileged = True
+    _setter_hint = "call the oracle's setter with the episode's true world after reset"
 
     def __init__(self, spec: VehicleSpec, **options: Any) -> None:
         super().__init__(spec, **options)
-        self._trees: np.ndarray | None = None
+        self._truth: Any = None
         self._mapped = False
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
-        # The forest belongs to one episode: the next one must be given its own.
-        self._trees = None
+        # The world belongs to one episode: the next one must be given its own.
+        self._truth = None
         self._mapped = False
+
+    def _give_truth(self, truth: Any) -> None:
+        """Keep the episode's (validated) true world for the first step's map."""
+        self._truth = truth
+        self._mapped = False
+
+    def act(self, obs: Observation) -> np.ndarray:
+        if self._truth is None:
+            raise RuntimeError(
+                f"{type(self).__name__}.act before the true world was given: the oracle "
+                f"flies on the true map; {self._setter_hint}."
+            )
+        return super().act(obs)
+
+    def _map_points(self, obs: Observation, position: np.ndarray) -> np.ndarray:
+        """The true shapes' points on the first step, nothing (no lidar) afterwards."""
+        if self._mapped:
+            return np.zeros((0, 3))
+        self._mapped = True
+        assert self._map is not None and self._truth is not None
+        return self._truth_points(self._truth)
+
+    def _truth_points(self, truth: Any) -> np.ndarray:
+        """(K, 3) world-frame points [m] whose voxels of ``self._map`` are occupied."""
+        raise NotImplementedError
+
+
+class OraclePilot(PrivilegedMapPilot):
+    """The MPC flying on the true forest's map instead of its lidar map (privileged)."""
+
+    name = "oracle"
+    _setter_hint = (
+        "after policy.reset(seed), call policy.set_forest(forest.trees, forest.start, "
+        "forest.goal) with env.unwrapped.forest"
+    )
 
     def set_forest(self, trees, start, goal) -> None:
         """Give the episode's true forest (call after ``reset``, before the first ``act``).
@@ -70,31 +113,20 @@ class OraclePilot(MpcPolicy):
                 f"trees has shape {arr.shape}: expected finite (N, 4) rows [x, y, radius, "
                 "height] in metres (env.unwrapped.forest.trees)."
             )
-        for name, value in (("start", start), ("goal", goal)):
-            p = np.asarray(value, dtype=np.float64)
-            if p.shape != (3,) or not np.all(np.isfinite(p)):
-                raise ValueError(f"{name}={value!r} is invalid: expected 3 finite numbers [m].")
-        self._trees = arr.copy()
-        self._mapped = False
+        check_start_goal(start, goal)
+        self._give_truth(arr.copy())
 
-    def act(self, obs: Observation) -> np.ndarray:
-        if self._trees is None:
-            raise RuntimeError(
-                "OraclePilot.act before set_forest: the oracle flies on the true forest; "
-                "after policy.reset(seed), call policy.set_forest(forest.trees, "
-                "forest.start, forest.goal) with env.unwrapped.forest."
-            )
-        return super().act(obs)
+    def _truth_points(self, truth: np.ndarray) -> np.ndarray:
+        assert self._map is not None
+        return trunk_surface_points(truth, self._map.low, self._map.upper, self._map.resolution)
 
-    def _map_points(self, obs: Observation, position: np.ndarray) -> np.ndarray:
-        """The true trunks' surfaces on the first step, nothing (no lidar) afterwards."""
-        if self._mapped:
-            return np.zeros((0, 3))
-        self._mapped = True
-        assert self._map is not None and self._trees is not None
-        return trunk_surface_points(
-            self._trees, self._map.low, self._map.upper, self._map.resolution
-        )
+
+def check_start_goal(start, goal) -> None:
+    """Raise ``ValueError`` unless ``start`` and ``goal`` are 3 finite numbers [m] each."""
+    for name, value in (("start", start), ("goal", goal)):
+        p = np.asarray(value, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"{name}={value!r} is invalid: expected 3 finite numbers [m].")
 
 
 def trunk_surface_points(
