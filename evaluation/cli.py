@@ -36,6 +36,7 @@ from rich.progress import (
 from evaluation.cells import Cell
 from evaluation.conditions import condition_names
 from evaluation.plan import (
+    ONLY_3D_PILOTS,
     PRIVILEGED_PILOTS,
     EpisodeJob,
     PolicySource,
@@ -50,7 +51,7 @@ from evaluation.suites import DEFAULT_SUITE, SUITES, get_suite
 from evaluation.worker import JobResult
 from planners import base as planner_registry
 from planners.base import policy_names
-from uav_nav_gym.config import PRESET_NAMES
+from uav_nav_gym.config import PRESET_NAMES, PRESET_NAMES_3D
 from uav_nav_gym.seeding import (
     DEVELOPMENT_TEST,
     SECRET,
@@ -167,7 +168,7 @@ def make_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="NAME",
         help=f"preset(s) to fly, repeatable or comma separated (default: the suite's; "
-        f"valid: {', '.join(PRESET_NAMES)})",
+        f"valid: {', '.join((*PRESET_NAMES, *PRESET_NAMES_3D))}, the last the 3D world)",
     )
     parser.add_argument(
         "--speeds",
@@ -182,6 +183,13 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="D",
         help="tree densities [trees/m^2], comma separated, each in [0, 1] (default: the "
         "suite's, or each preset's own)",
+    )
+    parser.add_argument(
+        "--clutters",
+        action="append",
+        metavar="C",
+        help="shares of 3D obstacles of the 3D world's cells, comma separated, each in "
+        "[0, 1] (Forest3DConfig.clutter; default: the suite's, or the preset's own)",
     )
     parser.add_argument(
         "--conditions",
@@ -262,7 +270,10 @@ def parse_options(argv: Sequence[str] | None = None) -> Options:
     except ValueError as error:
         parser.error(f"--suite: {error}")
     user = _parse_policy_flags(parser, args.policy)
+    cells = _parse_cells(parser, suite, args)
     registered = (*policy_names(), *PRIVILEGED_PILOTS)
+    if any(cell.world3d for cell in cells):
+        registered = (*registered, *ONLY_3D_PILOTS)
     wanted = _split(args.planners) if args.planners else list(suite.planners)
     unknown = [n for n in wanted if n not in registered and n not in user]
     if unknown:
@@ -272,8 +283,13 @@ def parse_options(argv: Sequence[str] | None = None) -> Options:
             f"{', '.join(registered)}{extra} (add another with --policy NAME=module.path:Factory)."
         )
     names = list(dict.fromkeys([*wanted, *user]))
+    only_3d = [n for n in names if n in ONLY_3D_PILOTS and n not in user]
+    if only_3d and not all(cell.world3d for cell in cells):
+        parser.error(
+            f"planner(s) {', '.join(only_3d)} fly the 3D world only, but the grid has 2D "
+            f"cells: fly them with --preset {','.join(PRESET_NAMES_3D)} (--suite forest3d)."
+        )
     policies = tuple(PolicySource(n, user.get(n)) for n in names)
-    cells = _parse_cells(parser, suite, args)
     episodes = suite.episodes if args.episodes is None else args.episodes
     if episodes < 1:
         parser.error(f"--episodes {episodes} is invalid: expected at least 1.")
@@ -347,11 +363,12 @@ def _parse_cells(
 ) -> list[Cell]:
     """The grid: the suite's axes with any --preset/--speeds/--densities/--conditions."""
     presets = _split(args.preset) or None
-    bad = [p for p in presets or () if p not in PRESET_NAMES]
+    valid_presets = (*PRESET_NAMES, *PRESET_NAMES_3D)
+    bad = [p for p in presets or () if p not in valid_presets]
     if bad:
         parser.error(
             f"unknown preset(s) {', '.join(map(repr, bad))}: valid presets are "
-            f"{', '.join(PRESET_NAMES)}."
+            f"{', '.join(valid_presets)}."
         )
     conditions = _split(args.conditions) or None
     bad = [c for c in conditions or () if c not in condition_names()]
@@ -370,17 +387,29 @@ def _parse_cells(
         conditions = ["latency_measured"]
     speeds = _parse_numbers(parser, "--speeds", args.speeds, "speeds in (0, 5] m/s")
     densities = _parse_numbers(parser, "--densities", args.densities, "densities in [0, 1]")
+    clutters = _parse_numbers(
+        parser, "--clutters", getattr(args, "clutters", None), "shares in [0, 1]"
+    )
+    chosen = presets or suite.presets
+    if clutters and not any(p in PRESET_NAMES_3D for p in chosen):
+        parser.error(
+            f"--clutters sets the share of 3D obstacles, but no preset of the grid "
+            f"({', '.join(chosen)}) is of the 3D world: add --preset {PRESET_NAMES_3D[0]}."
+        )
     cells = suite.cells(
         presets=tuple(presets) if presets else None,
         speeds=speeds,
         densities=densities,
         conditions=tuple(conditions) if conditions else None,
+        clutters=clutters,
     )
     for cell in cells:
         try:
             cell.config()
         except ValueError as error:
-            flag = "--speeds" if "target_speed" in str(error) else "--densities"
+            text = str(error)
+            flag = "--speeds" if "target_speed" in text else "--densities"
+            flag = "--clutters" if "clutter" in text else flag
             parser.error(f"{flag}: {error}")
     return cells
 
@@ -604,16 +633,9 @@ def _report(jobs: list[EpisodeJob], log: EpisodeLog, options: Options, console: 
         "workers": options.workers,
         "backend": options.backend,
     }
-    cells = [
-        {
-            "name": c.name,
-            "preset": c.preset,
-            "condition": c.condition,
-            "density": float(c.nominal_config().forest.density),
-            "target_speed": float(c.target_speed),
-        }
-        for c in options.cells
-    ]
+    if options.suite in SUITES and SUITES[options.suite].notes:
+        run_info["notes"] = list(SUITES[options.suite].notes)
+    cells = [c.axes() for c in options.cells]
     result = summary.summarize(rows, names, cells, run_info)
     json_path, md_path = summary.write(result, options.out)
     report.print_summary(console, result)

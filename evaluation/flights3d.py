@@ -32,16 +32,12 @@ import gymnasium as gym
 import numpy as np
 
 import uav_nav_gym  # noqa: F401  (registers the envs)
+from evaluation.plan import PILOTS_3D
 from evaluation.reporting.statistics import wilson_interval
 from planners import make_policy
 from uav_nav_gym.config import preset
 
-PILOTS: dict[str, tuple[str, dict]] = {
-    "mpc": ("mpc", {"planning": "3d"}),
-    "mpc_columns": ("mpc", {"planning": "columns"}),
-    "apf": ("apf", {"repulsion": "sectors", "influence_distance": 0.8}),
-    "apf_rings": ("apf", {}),
-}
+PILOTS = PILOTS_3D
 FIELDS = (
     "pilot", "seed", "speed", "outcome", "steps", "time_s", "path_length_m", "min_z_m",
     "max_z_m", "needs_altitude_change", "wall_s",

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 from evaluation.cells import Cell
 from planners.base import Policy, load_policy_from_path, make_policy
@@ -27,6 +28,20 @@ Key = tuple[str, int, str]
 """(planner, seed, cell name): one row of episodes.csv."""
 PRIVILEGED_PILOTS: tuple[str, ...] = ("oracle",)
 """Pilots built by the evaluation with ground truth (never by planners.make_policy)."""
+PILOTS_3D: dict[str, tuple[str, dict[str, Any]]] = {
+    "mpc": ("mpc", {"planning": "3d"}),
+    "mpc_columns": ("mpc", {"planning": "columns"}),
+    "apf": ("apf", {"repulsion": "sectors", "influence_distance": 0.8}),
+    "apf_rings": ("apf", {}),
+}
+"""How the 3D world's cells build these names: (registered planner, options). ``mpc`` is
+the MPC in its 3D planning mode, ``mpc_columns`` the same MPC in the column mode it flies
+``UAVForest-v0`` with, ``apf`` the APF with its 3D settings (each azimuth sector's nearest
+return pushes once, from 0.8 m; chosen on tuning seeds 1000-1007, docs/pilots.md) and
+``apf_rings`` the APF as tuned for ``UAVForest-v0``. Any other registered name is built as
+in 2D; the ``oracle`` of a 3D cell is :class:`~evaluation.measurement.oracle3d.OraclePilot3D`."""
+ONLY_3D_PILOTS: tuple[str, ...] = tuple(n for n in PILOTS_3D if n not in ("mpc", "apf"))
+"""Names that exist only in the 3D world's cells (variants of a registered planner)."""
 
 
 def display_name(planner: str) -> str:
@@ -61,17 +76,34 @@ class PolicySource:
         """Whether the evaluation hands this pilot the true forest (the ``oracle``)."""
         return self.path is None and self.name in PRIVILEGED_PILOTS
 
-    def build(self, spec: VehicleSpec) -> Policy:
+    def build(self, spec: VehicleSpec, world3d: bool = False) -> Policy:
         """A fresh policy for a vehicle ``spec`` (its planner's module imported on first
-        use, as :func:`planners.base.make_policy` does)."""
+        use, as :func:`planners.base.make_policy` does); ``world3d``: for a cell of the 3D
+        world (then the names of :data:`PILOTS_3D` get their 3D options).
+
+        Raises:
+            ValueError: a name of :data:`ONLY_3D_PILOTS` outside the 3D world.
+        """
         if self.path is not None:
             return load_policy_from_path(self.path, spec)
         if self.privileged:
             # Imported here: the oracle is the MPC (scipy's SLSQP, the compiled kernels), and
             # a worker that flies only other pilots should not pay for it at start-up.
+            if world3d:
+                from evaluation.measurement.oracle3d import OraclePilot3D
+
+                return OraclePilot3D(spec)
             from evaluation.measurement.oracle import OraclePilot
 
             return OraclePilot(spec)
+        if world3d and self.name in PILOTS_3D:
+            planner, options = PILOTS_3D[self.name]
+            return make_policy(planner, spec, **options)
+        if self.name in ONLY_3D_PILOTS:
+            raise ValueError(
+                f"planner {self.name!r} is a pilot of the 3D world (UAVForest3D-v0) only: "
+                "fly it in a forest3d cell, or use 'mpc' / 'apf' here."
+            )
         return make_policy(self.name, spec)
 
 

@@ -1,16 +1,17 @@
 """The results folder on disk: ``episodes.csv`` and ``trajectories/*.npz``.
 
 ``episodes.csv`` has one row per (planner, seed, cell): the key, the cell's axes (preset,
-condition, tree density, commanded speed), the task's measures from the true forest
-(``d_star`` ... ``speed_error``, :data:`TASK_COLUMNS`), every field of
+condition, tree density, share of 3D obstacles, commanded speed), the task's measures
+from the true forest (``d_star`` ... ``speed_error``, :data:`TASK_COLUMNS`), every field of
 :class:`uav_nav_gym.metrics.EpisodeMetrics`, and ``error`` (empty unless the episode
 raised; then the measured fields are empty and ``success`` is False). Rows are appended and
 flushed as episodes finish, so an interrupted run keeps what it finished. Floats are
 written with ``repr``, which round-trips exactly, so reruns compare equal to the bit.
 
 ``trajectories/<cell>__<planner>__<seed>.npz`` holds one episode's true trajectory, the
-ground-truth forest it flew through (for figures only) and the policy's ``diagnostics``
-snapshots, as plain arrays (no pickle): ``snapshot<i>__<key>``.
+ground-truth forest it flew through (for figures only; in the 3D world its capsules,
+spheres and terrain) and the policy's ``diagnostics`` snapshots, as plain arrays (no
+pickle): ``snapshot<i>__<key>``.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ from evaluation.plan import Key
 from uav_nav_gym.metrics import EpisodeMetrics
 
 KEY_COLUMNS: tuple[str, ...] = ("planner", "seed", "cell")
-CELL_COLUMNS: tuple[str, ...] = ("preset", "condition", "density", "target_speed")
-"""The cell's axes: preset and condition names, trees per m^2, commanded speed [m/s]."""
+CELL_COLUMNS: tuple[str, ...] = ("preset", "condition", "density", "clutter", "target_speed")
+"""The cell's axes: preset and condition names, trees per m^2, the share of 3D obstacles
+(3D world; empty in 2D), commanded speed [m/s]."""
 TASK_COLUMNS: tuple[str, ...] = (
     "d_star",
     "straight_distance",
@@ -49,9 +51,10 @@ MEASURED_COLUMNS: tuple[str, ...] = (*TASK_COLUMNS, *METRIC_COLUMNS)
 """Every column an errored episode leaves empty."""
 COLUMNS: tuple[str, ...] = (*KEY_COLUMNS, *CELL_COLUMNS, *MEASURED_COLUMNS, "error")
 COMPUTE_COLUMNS: tuple[str, ...] = ("compute_ms_mean", "compute_ms_p99")
-ADDED_COLUMNS: tuple[str, ...] = ("tilt_limit_share", "slow_share")
-"""Metric columns added since episodes.csv last changed shape: a file without them still
-resumes (its rows read them as NaN, unknown) and is rewritten with every column."""
+ADDED_COLUMNS: tuple[str, ...] = ("tilt_limit_share", "slow_share", "clutter")
+"""Columns added since episodes.csv last changed shape: a file without them still
+resumes (its rows read the metrics as NaN, unknown, and ``clutter`` as None, a 2D cell)
+and is rewritten with every column."""
 """Wall-clock columns: they differ between runs; every other column is reproducible."""
 
 Row = dict[str, Any]
@@ -77,6 +80,7 @@ def parse_row(raw: Mapping[str, str]) -> Row:
         "preset": raw["preset"],
         "condition": raw["condition"],
         "density": float(raw["density"]),
+        "clutter": float(raw["clutter"]) if raw.get("clutter") else None,
         "target_speed": float(raw["target_speed"]),
     }
     errored = bool(raw.get("error"))
@@ -171,6 +175,10 @@ def _csv_values(row: Mapping[str, Any]) -> dict[str, str]:
 
 # ---------------------------------------------------------------------------- trajectories
 TRAJECTORY_DIR = "trajectories"
+WORLD3D_ARRAYS: tuple[str, ...] = (
+    "capsules", "spheres", "heights", "terrain_origin", "terrain_cell",
+)  # fmt: skip
+"""The true 3D shapes a trajectory of the 3D world carries (:attr:`Trajectory.world3d`)."""
 
 
 def trajectory_path(out_dir: Path, key: Key) -> Path:
@@ -196,6 +204,9 @@ class Trajectory:
         trees: (N, 4) ground-truth trunks [x, y, radius, height]; start, goal: (3,) [m].
         metrics: the EpisodeMetrics fields of the episode.
         snapshots: (step, diagnostics) pairs of the policy's belief.
+        world3d: in the 3D world, the true shapes (``trees`` is then empty):
+            ``capsules`` (N, 7), ``spheres`` (M, 4), ``heights`` (nx + 1, ny + 1),
+            ``terrain_origin`` (2,) and ``terrain_cell`` () [m]; None in the 2D world.
     """
 
     planner: str
@@ -210,6 +221,7 @@ class Trajectory:
     goal: np.ndarray
     metrics: dict[str, Any]
     snapshots: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    world3d: dict[str, np.ndarray] | None = None
 
     @property
     def outcome(self) -> str:
@@ -259,4 +271,5 @@ def load_trajectory(path: Path) -> Trajectory:
         goal=arrays["goal"],
         metrics=metrics,
         snapshots=snapshots,
+        world3d={k: arrays[k] for k in WORLD3D_ARRAYS} if "capsules" in arrays else None,
     )

@@ -18,6 +18,13 @@ the command line (``--preset``, ``--speeds``, ``--densities``, ``--conditions``,
   each against nominal, paired by seed (:mod:`evaluation.reporting.robustness`). The
   single-severity names (``wind``, ``faults``, ``mismatch``) still fly one severity each
   with ``--conditions``.
+- ``forest3d``: the 3D world (``UAVForest3D-v0``): tree density x share of 3D obstacles
+  (``Forest3DConfig.density`` 0.06 / 0.11 trunks/m^2 x ``clutter`` 0.3 / 0.9, the
+  generator's difficulty knobs; 0.11 / 0.9 are its defaults) at 1 and 2 m/s, 10 seeds a
+  cell, with the MPC in its 3D mode (``mpc``), the same MPC in the column mode it flies
+  the 2D world with (``mpc_columns``), the APF with its 3D settings (``apf``) and the
+  privileged 3D ``oracle`` (:data:`evaluation.plan.PILOTS_3D`). PPO is not in it: it has
+  no model trained on the 3D world yet (the suite's note in summary.md says so).
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from dataclasses import dataclass
 
 from evaluation.cells import NOMINAL, Cell
 from evaluation.conditions import GRADED_CONDITIONS
+from uav_nav_gym.config import PRESET_NAMES_3D
 
 
 @dataclass(frozen=True)
@@ -41,6 +49,9 @@ class Suite:
             keeps the preset's own).
         episodes: seeds per cell by default (a fixed-forest preset flies one).
         named_axes: cell names spell out speed and density (grids that sweep them).
+        clutters: the shares of 3D obstacles of the 3D presets' cells (None keeps the
+            preset's own; a 2D preset's cells always have None).
+        notes: lines the summary prints with the suite's tables (what it leaves out, why).
     """
 
     name: str
@@ -52,6 +63,8 @@ class Suite:
     conditions: tuple[str, ...] = (NOMINAL,)
     episodes: int = 50
     named_axes: bool = False
+    clutters: tuple[float | None, ...] = (None,)
+    notes: tuple[str, ...] = ()
 
     def cells(
         self,
@@ -59,20 +72,22 @@ class Suite:
         speeds: tuple[float, ...] | None = None,
         densities: tuple[float | None, ...] | None = None,
         conditions: tuple[str, ...] | None = None,
+        clutters: tuple[float | None, ...] | None = None,
     ) -> list[Cell]:
         """The grid's cells, each axis either given or the suite's default, in order
-        preset, condition, density, speed (the fastest-varying last)."""
-        product = itertools.product(
-            presets or self.presets,
-            conditions or self.conditions,
-            densities or self.densities,
-            speeds or self.speeds,
-        )
+        preset, condition, density, clutter (3D presets only), speed (the fastest-varying
+        last)."""
         named = self.named_axes or speeds is not None or densities is not None
-        return [
-            Cell(preset, float(speed), density, condition, named_axes=named)
-            for preset, condition, density, speed in product
-        ]
+        named = named or clutters is not None
+        cells = []
+        for preset in presets or self.presets:
+            shares = (clutters or self.clutters) if preset in PRESET_NAMES_3D else (None,)
+            for condition, density, clutter, speed in itertools.product(
+                conditions or self.conditions, densities or self.densities, shares,
+                speeds or self.speeds,
+            ):  # fmt: skip
+                cells.append(Cell(preset, float(speed), density, condition, named, clutter=clutter))
+        return cells
 
 
 SUITES: dict[str, Suite] = {
@@ -109,6 +124,22 @@ SUITES: dict[str, Suite] = {
         presets=("default",),
         conditions=GRADED_CONDITIONS,
         episodes=20,
+    ),
+    "forest3d": Suite(
+        "forest3d",
+        "UAVForest3D-v0: MPC (3D and column mode), APF and the privileged oracle at 1 and "
+        "2 m/s x 0.06, 0.11 trunks/m^2 x 0.3, 0.9 share of 3D obstacles, 10 seeds a cell",
+        planners=("mpc", "mpc_columns", "apf", "oracle"),
+        presets=("forest3d",),
+        speeds=(1.0, 2.0),
+        densities=(0.06, 0.11),
+        clutters=(0.3, 0.9),
+        episodes=10,
+        named_axes=True,
+        notes=(
+            "PPO is not flown: it has no model trained on UAVForest3D-v0 yet (its models "
+            "see the 2D world's lidar).",
+        ),
     ),
 }
 DEFAULT_SUITE = "standard"

@@ -10,7 +10,11 @@ under the run's key (derived by :func:`uav_nav_gym.rollout.run_episode`), never 
 itself. A privileged
 pilot (the ``oracle``) is handed the true forest after the reset; every other pilot sees
 observations only. The row's task measures (``d_star``, scores) are computed here from
-the true forest, after the flight.
+the true forest, after the flight. A cell of the 3D world (``UAVForest3D-v0``) flies the
+same way: its pilots are built with their 3D options (:data:`evaluation.plan.PILOTS_3D`),
+the oracle is handed ``env.unwrapped.forest3d``, the task measures come from the 3D
+optimal path (:func:`evaluation.measurement.task.task_measures3d`) and a kept trajectory
+carries the true shapes and terrain for the 3D figure.
 """
 
 from __future__ import annotations
@@ -63,13 +67,14 @@ def run_job(job: EpisodeJob) -> JobResult:
         # imports this module for the pool and the error rows but, with worker processes
         # or Ray, never flies, and the env and the optimal path (numba, scipy.sparse.csgraph)
         # would add most of a second to its start-up (and to `python evaluate.py --help`).
-        from evaluation.measurement.task import task_measures
+        from evaluation.measurement.task import task_measures, task_measures3d
         from uav_nav_gym.env import UAVForestEnv
 
         config = job.cell.config()
+        world3d = config.forest3d is not None
         env = UAVForestEnv(config=config)
         try:
-            policy = job.policy.build(env.vehicle_spec)
+            policy = job.policy.build(env.vehicle_spec, world3d=world3d)
             after_reset = _hand_forest if job.policy.privileged else None
             record = run_episode(
                 env,
@@ -80,7 +85,10 @@ def run_job(job: EpisodeJob) -> JobResult:
                 after_reset=after_reset,
                 measured_latency=get_condition(job.cell.condition).measured_latency,
             )
-            task = task_measures(env.forest, config, record, env.target_speed)
+            if world3d:
+                task = task_measures3d(env.forest3d, config, record, env.target_speed)
+            else:
+                task = task_measures(env.forest, config, record, env.target_speed)
         finally:
             env.close()
     except Exception as error:
@@ -101,6 +109,10 @@ def run_job(job: EpisodeJob) -> JobResult:
 
 def _hand_forest(env: Any, policy: Any) -> None:
     """Give a privileged pilot the episode's true forest (evaluation only)."""
+    if env.unwrapped.config.forest3d is not None:
+        world = env.unwrapped.forest3d
+        policy.set_forest3d(world.scene, world.start, world.goal)
+        return
     forest = env.unwrapped.forest
     policy.set_forest(forest.trees, forest.start, forest.goal)
 
@@ -108,14 +120,14 @@ def _hand_forest(env: Any, policy: Any) -> None:
 def cell_row(job: EpisodeJob) -> Row:
     """The key and cell columns of ``job``'s row."""
     cell = job.cell
-    nominal = cell.nominal_config()
     return {
         "planner": job.policy.name,
         "seed": job.seed,
         "cell": cell.name,
         "preset": cell.preset,
         "condition": cell.condition,
-        "density": float(nominal.forest.density),
+        "density": cell.forest_density,
+        "clutter": cell.forest_clutter,
         "target_speed": float(cell.target_speed),
     }
 
@@ -156,9 +168,12 @@ def trajectory_payload(job: EpisodeJob, env: Any, record: Any) -> dict[str, np.n
     """The arrays :func:`evaluation.store.save_trajectory` writes (no pickled objects).
 
     Includes the ground-truth forest: evaluation may read it to draw the figures; the
-    policy never saw it.
+    policy never saw it. In the 3D world ``trees`` is empty and the payload adds the
+    true shapes: ``capsules`` (N, 7), ``spheres`` (M, 4), the terrain's ``heights``
+    (nx + 1, ny + 1), ``terrain_origin`` (2,) and ``terrain_cell`` [m].
     """
-    forest = env.unwrapped.forest
+    world3d = env.unwrapped.config.forest3d is not None
+    forest = env.unwrapped.forest3d if world3d else env.unwrapped.forest
     payload: dict[str, np.ndarray] = {
         "planner": np.array(job.policy.name),
         "cell": np.array(job.cell.name),
@@ -167,11 +182,20 @@ def trajectory_payload(job: EpisodeJob, env: Any, record: Any) -> dict[str, np.n
         "control_period": np.array(float(env.unwrapped.config.control_period)),
         "positions": np.asarray(record.positions, dtype=np.float64),
         "velocities": np.asarray(record.velocities, dtype=np.float64),
-        "trees": np.asarray(forest.trees, dtype=np.float64),
+        "trees": np.zeros((0, 4)) if world3d else np.asarray(forest.trees, dtype=np.float64),
         "start": np.asarray(forest.start, dtype=np.float64),
         "goal": np.asarray(forest.goal, dtype=np.float64),
         "snapshot_steps": np.array([step for step, _ in record.snapshots], dtype=np.int64),
     }
+    if world3d:
+        scene = forest.scene
+        payload.update(
+            capsules=np.asarray(scene.capsules, dtype=np.float64),
+            spheres=np.asarray(scene.spheres, dtype=np.float64),
+            heights=np.asarray(scene.heights, dtype=np.float64),
+            terrain_origin=np.asarray(scene.origin, dtype=np.float64),
+            terrain_cell=np.array(float(scene.cell)),
+        )
     for name, value in record.metrics.as_row().items():
         payload[f"metric__{name}"] = np.array(value)
     for index, (_, diagnostics) in enumerate(record.snapshots):

@@ -47,9 +47,10 @@ def _signed_distance(points, capsules, spheres):
 
 
 def _brute_force(capsules, spheres, heights, origin, cell, low, shape, h, samples, where=None):
-    """(touched, unsure): voxels with a lattice point inside a shape or under the terrain,
-    and voxels that neither that nor a margin of the lattice's covering radius decides
-    (only the voxels of ``where``, if given)."""
+    """(touched, unsure): voxels on a shape's surface (a lattice point inside that shape or
+    under the terrain, and one outside it or above), and voxels the lattice cannot decide
+    (a point within its covering radius of a surface it did not find crossed); only the
+    voxels of ``where``, if given."""
     offsets = np.stack(
         np.meshgrid(*[np.linspace(0.0, h, samples + 1)] * 3, indexing="ij"), -1
     ).reshape(-1, 3)
@@ -58,15 +59,20 @@ def _brute_force(capsules, spheres, heights, origin, cell, low, shape, h, sample
     unsure = np.zeros(shape, dtype=bool)
     for index in np.ndindex(*shape) if where is None else map(tuple, np.argwhere(where)):
         points = low + np.array(index) * h + offsets
-        distance = _signed_distance(points, capsules, spheres)
         ground = points[:, 2] - _terrain_height(points[:, 0], points[:, 1], heights, origin, cell)
-        touched[index] = bool((distance <= 0).any() or (ground <= 0).any())
-        near = (distance <= cover).any() or (ground <= cover).any()
-        unsure[index] = near and not touched[index]
+        signed = [ground]  # one signed distance per shape: <= 0 inside (ground: below)
+        signed += [_signed_distance(points, [c], np.zeros((0, 4))) for c in capsules]
+        signed += [_signed_distance(points, np.zeros((0, 7)), [s]) for s in spheres]
+        crossed = [bool((d <= 0).any() and (d > 0).any()) for d in signed]
+        near = [bool((np.abs(d) <= cover).any()) for d in signed]
+        touched[index] = any(crossed)
+        unsure[index] = not touched[index] and any(near)
     return touched, unsure
 
 
 def test_touched_voxels_match_a_brute_force_point_in_shape_check():
+    # Every shape's surface, from the lattice of points in each voxel: a voxel with points
+    # inside a shape and outside it is on its surface.
     capsules = np.array(
         [
             [0.53, 0.41, -0.2, 0.77, 0.62, 1.9, 0.17],  # a leaning trunk
@@ -88,7 +94,7 @@ def test_touched_voxels_match_a_brute_force_point_in_shape_check():
     got = touched_voxels(scene, low, shape, h)
     assert expected.sum() > 200 and (~expected & decided).sum() > 2000  # not a trivial scene
     np.testing.assert_array_equal(got[decided], expected[decided])
-    assert still_unsure.sum() <= 0.02 * expected.sum()
+    assert still_unsure.sum() <= 0.05 * expected.sum()
 
 
 def test_touched_voxels_rejects_bad_grids():

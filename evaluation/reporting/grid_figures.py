@@ -157,9 +157,14 @@ def spl_figure(
 
 
 def grid_groups(summary: Mapping[str, Any]) -> list[Group]:
-    """The (preset, condition) groups whose cells sweep speed or density (each gets its own
-    figures)."""
-    groups = dict.fromkeys((a["preset"], a["condition"]) for a in summary["cell_axes"].values())
+    """The (preset, condition) groups of the 2D world whose cells sweep speed or density
+    (each gets its own figures; the 3D world's cells, which also sweep the share of 3D
+    obstacles, have theirs in :mod:`evaluation.reporting.forest3d_figures`)."""
+    groups = dict.fromkeys(
+        (a["preset"], a["condition"])
+        for a in summary["cell_axes"].values()
+        if a.get("clutter") is None
+    )
     return [
         g
         for g in groups

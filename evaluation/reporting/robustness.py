@@ -140,7 +140,10 @@ def condition_effects(
     """
 
     def axes(cell: Mapping[str, Any]) -> tuple[Any, ...]:
-        return (cell["preset"], float(cell["target_speed"]), float(cell["density"]))
+        return (
+            cell["preset"], float(cell["target_speed"]), float(cell["density"]),
+            cell.get("clutter"),
+        )  # fmt: skip
 
     nominal = {axes(c): c["name"] for c in cells if c["condition"] == NOMINAL}
     by_key = {(r["planner"], r["cell"], int(r["seed"])): r for r in rows}

@@ -7,6 +7,9 @@
 - :func:`paired_difference`: pilot A minus pilot B on the same forests (the seeds both
   finished): the mean difference, its bootstrap interval, and the two-sided Wilcoxon
   signed-rank p-value (``scipy.stats.wilcoxon``).
+- :func:`paired_success`: pilot A against pilot B on the success of the same forests:
+  the forests only A reached the goal on, those only B did, and McNemar's exact test
+  (``scipy.stats.binomtest`` on the discordant forests, two-sided).
 - :func:`format_difference`: "MPC - APF motion time: -4.0 s [-4.6, -3.4], p < 1e-6,
   n = 50".
 
@@ -30,6 +33,7 @@ __all__ = [
     "format_difference",
     "mean_interval",
     "paired_difference",
+    "paired_success",
     "wilson_interval",
 ]
 
@@ -147,6 +151,46 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> Interva
         n=int(n),
         confidence=confidence,
     )
+
+
+@dataclass(frozen=True)
+class PairedSuccess:
+    """Pilot A against pilot B on the success of the same forests.
+
+    Attributes:
+        only_a, only_b: forests only A (only B) reached the goal on.
+        both, neither: forests both (neither) did.
+        p_value: McNemar's exact two-sided p-value (1 without a discordant forest).
+    """
+
+    only_a: int
+    only_b: int
+    both: int
+    neither: int
+    p_value: float
+
+    @property
+    def n(self) -> int:
+        """The number of paired forests."""
+        return self.only_a + self.only_b + self.both + self.neither
+
+
+def paired_success(a, b) -> PairedSuccess:
+    """McNemar's exact test of two pilots' successes on the same forests.
+
+    Args:
+        a, b: (n,) bool, pilot A's and pilot B's success on each forest, in the same order.
+    """
+    x, y = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(
+            f"a and b must pair up (one success flag per forest each), got shapes {x.shape} "
+            f"and {y.shape}."
+        )
+    only_a, only_b = int(np.sum(x & ~y)), int(np.sum(~x & y))
+    discordant = only_a + only_b
+    p = float(stats.binomtest(only_a, discordant, 0.5).pvalue) if discordant else 1.0
+    return PairedSuccess(only_a, only_b, int(np.sum(x & y)), int(np.sum(~x & ~y)), p)
 
 
 def mean_interval(values, confidence: float = 0.95, seed: int = 0) -> Estimate:

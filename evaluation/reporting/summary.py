@@ -14,6 +14,8 @@ Conventions (also written into summary.json and summary.md):
   scipy.stats): flight metrics on the forests of the cell that both finished, the scores
   (SPL, time score) on every forest both flew (a failure scores 0, so a pilot that fails
   more loses score, as SPL intends);
+- paired success: for each pair of planners, on the forests both flew, how many only
+  one of them reached the goal on, with McNemar's exact p-value (``paired_success``);
 - a mean of a score or task figure also counts its undefined (non-finite) values
   (``undefined``), which it leaves out;
 - compute time per ``act`` call: the step-weighted mean over all episodes that ran, and
@@ -36,6 +38,7 @@ from typing import Any
 from evaluation.plan import PRIVILEGED_PILOTS
 from evaluation.reporting import robustness, statistics
 from evaluation.store import Row
+from uav_nav_gym.config import PRESET_NAMES_3D
 
 OUTCOMES: tuple[str, ...] = ("success", "collision", "out_of_bounds", "timeout", "error")
 FLIGHT_METRICS: tuple[str, ...] = (
@@ -270,6 +273,46 @@ def paired(rows: Sequence[Row], planners: Sequence[str]) -> dict[str, Any]:
     return result
 
 
+def success_pairs(rows: Sequence[Row], planners: Sequence[str]) -> list[dict[str, Any]]:
+    """For each pair of planners, their successes on the seeds both flew (an episode that
+    raised is not a success): ``{a, b, n, only_a, only_b, both, neither, p_value}``."""
+    by_key = {(r["planner"], int(r["seed"])): r for r in rows}
+    entries = []
+    for first, second in itertools.combinations(planners, 2):
+        seeds = sorted(s for p, s in by_key if p == first and (second, s) in by_key)
+        if not seeds:
+            continue
+        flags = [
+            [bool(by_key[(p, s)]["success"]) and not by_key[(p, s)]["error"] for s in seeds]
+            for p in (first, second)
+        ]
+        test = statistics.paired_success(*flags)
+        entries.append(
+            {
+                "a": first,
+                "b": second,
+                "n": test.n,
+                "only_a": test.only_a,
+                "only_b": test.only_b,
+                "both": test.both,
+                "neither": test.neither,
+                "p_value": _finite(test.p_value),
+            }
+        )
+    return entries
+
+
+def success_pair_text(entry: Mapping[str, Any], summary: Mapping[str, Any]) -> str:
+    """ "mpc vs apf on the same 10 forests: only mpc reached the goal on 6, only apf on 1
+    (McNemar exact p = 0.125)"."""
+    a, b = (planner_label(entry[k], summary) for k in ("a", "b"))
+    return (
+        f"{a} vs {b} on the same {entry['n']} forests: only {a} reached the goal on "
+        f"{entry['only_a']}, only {b} on {entry['only_b']} (McNemar exact p = "
+        f"{entry['p_value']:.3g})"
+    )
+
+
 def pair_text(entry: Mapping[str, Any]) -> str:
     """ "mpc - apf motion time: -4.0 s [-4.6, -3.4], p < 1e-6, n = 50" (or "n/a")."""
     label = entry["metric"].replace("_", " ")
@@ -352,6 +395,7 @@ def summarize(
         "cells": {},
         "cell_axes": {},
         "paired": {},
+        "paired_success": {},
     }
     for cell in cells:
         name = cell["name"]
@@ -362,6 +406,7 @@ def summarize(
             for planner in planners
         }
         seeds = {int(r["seed"]) for r in cell_rows}
+        summary["paired_success"][name] = success_pairs(cell_rows, planners)
         # A planner without a single success (or one that only raised) would leave no
         # common forest at all, so it is left out of the pairing and named as such.
         contenders = [p for p in planners if summary["cells"][name][p]["successes"]]
@@ -423,7 +468,7 @@ def is_grid(summary: Mapping[str, Any]) -> bool:
     sweeps: dict[tuple[str, str], set[tuple[float, float]]] = {}
     for a in summary["cell_axes"].values():
         sweeps.setdefault((a["preset"], a["condition"]), set()).add(
-            (a["density"], a["target_speed"])
+            (a["density"], a.get("clutter"), a["target_speed"])
         )
     return any(len(combos) > 1 for combos in sweeps.values())
 
@@ -438,12 +483,19 @@ def grid_rows(
     varying = [
         name for name in ("preset", "condition") if len({a[name] for a in axes.values()}) > 1
     ]
-    headers = [*varying, "trees/m²", "v [m/s]", *(planner_label(p, summary) for p in planners)]
+    clutter = any(a.get("clutter") is not None for a in axes.values())
+    shares = ["3D share"] if clutter else []
+    headers = [*varying, "trees/m²", *shares, "v [m/s]"]
+    headers += [planner_label(p, summary) for p in planners]
     rows = []
     for name, by_planner in summary["cells"].items():
         cell = axes[name]
         row = [str(cell[v]) for v in varying]
-        row += [f"{cell['density']:g}", f"{cell['target_speed']:g}"]
+        row.append(f"{cell['density']:g}")
+        if clutter:
+            share = cell.get("clutter")
+            row.append("—" if share is None else f"{share:g}")
+        row.append(f"{cell['target_speed']:g}")
         row += [format_cell(by_planner[p], column) for p in planners]
         rows.append(row)
     return headers, rows
@@ -495,8 +547,17 @@ def _markdown_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> li
 def markdown(summary: Mapping[str, Any]) -> str:
     """summary.md: the tables of summary.json for people."""
     run = summary["run"]
+    presets = {a["preset"] for a in summary["cell_axes"].values()}
+    worlds = " and ".join(
+        name
+        for name, flown in (
+            ("UAVForest-v0", bool(presets - set(PRESET_NAMES_3D))),
+            ("UAVForest3D-v0", bool(presets & set(PRESET_NAMES_3D))),
+        )
+        if flown
+    )
     lines = [
-        "# UAVForest-v0 evaluation",
+        f"# {worlds or 'UAVForest-v0'} evaluation",
         "",
         f"Suite `{run.get('suite', 'custom')}`. Planners: {', '.join(run['planners'])}. "
         f"Cells: {len(summary['cells'])}. Seeds {run['seed']} .. "
@@ -506,6 +567,7 @@ def markdown(summary: Mapping[str, Any]) -> str:
         "",
         summary["note"],
         "",
+        *[line for note in run.get("notes", ()) for line in (f"Note: {note}", "")],
     ]
     if is_grid(summary):
         for key, title in (
@@ -521,9 +583,11 @@ def markdown(summary: Mapping[str, Any]) -> str:
             lines.append("")
     for name, planners in summary["cells"].items():
         axes = summary["cell_axes"][name]
+        share = axes.get("clutter")
+        share_text = "" if share is None else f", {share:g} share of 3D obstacles"
         lines += [
             f"## Cell `{name}` (preset {axes['preset']}, {axes['condition']}, "
-            f"{axes['density']:g} trees/m², {axes['target_speed']:g} m/s)",
+            f"{axes['density']:g} trees/m²{share_text}, {axes['target_speed']:g} m/s)",
             "",
         ]
         rows = [
@@ -554,6 +618,11 @@ def markdown(summary: Mapping[str, Any]) -> str:
             lines += ["", "Paired differences (forests both finished; bootstrap 95% interval, "
                       "Wilcoxon signed-rank p):", ""]  # fmt: skip
             lines += [f"- {pair_text(entry)}" for entry in pair["pairs"]]
+            lines.append("")
+        success = summary.get("paired_success", {}).get(name, [])
+        if success:
+            lines += ["Paired success (forests both flew):", ""]
+            lines += [f"- {success_pair_text(entry, summary)}" for entry in success]
             lines.append("")
     if "table_i" in summary:
         lines += [
