@@ -153,7 +153,8 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help=f"planners to fly, comma or space separated (default: the suite's; registered: "
         f"{', '.join((*policy_names(), *PRIVILEGED_PILOTS))}, where oracle is privileged: "
-        "the MPC on the true map; plus any --policy names, which are always flown)",
+        f"the MPC on the true map; in the 3D world also {', '.join(ONLY_3D_PILOTS)}; plus "
+        "any --policy names, which are always flown)",
     )
     parser.add_argument(
         "--policy",
@@ -271,9 +272,7 @@ def parse_options(argv: Sequence[str] | None = None) -> Options:
         parser.error(f"--suite: {error}")
     user = _parse_policy_flags(parser, args.policy)
     cells = _parse_cells(parser, suite, args)
-    registered = (*policy_names(), *PRIVILEGED_PILOTS)
-    if any(cell.world3d for cell in cells):
-        registered = (*registered, *ONLY_3D_PILOTS)
+    registered = (*policy_names(), *PRIVILEGED_PILOTS, *ONLY_3D_PILOTS)
     wanted = _split(args.planners) if args.planners else list(suite.planners)
     unknown = [n for n in wanted if n not in registered and n not in user]
     if unknown:

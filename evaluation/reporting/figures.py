@@ -16,7 +16,9 @@ Per seeded cell, from episodes.csv: ``<cell>_outcomes.png``: outcome rates and t
 spread of time, length and energy over successful episodes.
 
 Grid suites (``speed``) add the figures of :mod:`evaluation.reporting.grid_figures` and draw the
-per-cell figures for their densest cells only.
+per-cell figures for their densest cells only. The 3D world's cells (``forest3d`` suite)
+get the figures of :mod:`evaluation.reporting.forest3d_figures` instead: success against
+cell, and the 3D scene of the hardest tier's showcase forest with every pilot's path.
 
 The ground truth drawn here (trunks) is read by the evaluation, never by a policy.
 """
@@ -37,7 +39,7 @@ from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.colors import Normalize
 from matplotlib.patches import Circle
 
-from evaluation.reporting import grid_figures, robustness
+from evaluation.reporting import forest3d_figures, grid_figures, robustness
 from evaluation.reporting.plotting import display_name, new_figure, planner_colour, save
 from evaluation.store import Row, Trajectory
 from uav_nav_gym.config import EnvConfig
@@ -453,7 +455,18 @@ def draw_all(
 
     axes = summary["cell_axes"]
     conditions = grid_figures.grid_groups(summary)
-    shown = list(axes)
+    cells3d = forest3d_figures.world3d_cells(summary)
+    if cells3d:
+        attempt("forest3d_success.png", forest3d_figures.success_by_cell_figure, summary,
+                planners)  # fmt: skip
+        # The scene of the hardest tier (densest, most 3D obstacles), one per speed.
+        hardest = max((float(axes[c]["density"]), float(axes[c]["clutter"])) for c in cells3d)
+        for cell in cells3d:
+            flown = [t for t in trajectories.get(cell, []) if len(t.positions) > 1]
+            tier = (float(axes[cell]["density"]), float(axes[cell]["clutter"]))
+            if flown and tier == hardest:
+                attempt(f"{cell}_scene3d.png", forest3d_figures.scene3d_figure, flown)
+    shown = [name for name in axes if name not in cells3d]
     for group in conditions:
         suffix = "" if group == ("default", "nominal") else f"_{group[0]}_{group[1]}"
         attempt(f"grid_success{suffix}.png", grid_figures.success_figure, summary, planners,
@@ -462,8 +475,8 @@ def draw_all(
                 planners, group)  # fmt: skip
         attempt(f"grid_spl{suffix}.png", grid_figures.spl_figure, summary, planners, group)
     if conditions:
-        densest = max(float(a["density"]) for a in axes.values())
-        shown = [name for name, a in axes.items() if float(a["density"]) == densest]
+        densest = max(float(axes[name]["density"]) for name in shown)
+        shown = [name for name in shown if float(axes[name]["density"]) == densest]
     if summary.get("conditions"):
         # Conditions against nominal (the robust suite): robust.png is their figure; the
         # per-cell figures are drawn for the nominal cells only.
