@@ -1,18 +1,19 @@
 """Fly pilots on ``UAVForest3D-v0`` forests, head to head on the same seeds.
 
-The evaluation suites do not yet run in the 3D world (they read ``env.forest``, a 2D
-forest: :class:`uav_nav_gym.world3d.NotAvailableIn3DError`), so until the ``forest3d``
-suite exists this small runner flies each pilot on each seed and writes one row per
+The evaluation suites fly the 3D world too (``python evaluate.py --suite forest3d``: cells
+of density x share of 3D obstacles x speed, d* and scores from the 3D optimal path, the
+privileged oracle, figures); this small runner stays for quick looks at single pilots: it
+flies each pilot on each seed of the default 3D forest and writes one row per
 flight to ``episodes.csv`` as it goes (a rerun with the same ``--out`` skips the flights
 already there), then ``summary.md``: success with Wilson 95% intervals per pilot, split by
 whether the forest needs altitude changes (measurement side: it reads the forest's route
 check, which no pilot sees), and the pilots' paired outcomes.
 
-Pilots: ``mpc`` (the MPC in its 3D planning mode, ``planning="3d"``), ``mpc_columns`` (the
-same MPC in the column mode it flies ``UAVForest-v0`` with), ``apf`` (the APF with its 3D
-settings: each azimuth sector's nearest return pushes once, ``repulsion="sectors"``, from
-0.8 m; chosen on tuning seeds 1000-1007, docs/pilots.md) and ``apf_rings`` (the APF as
-tuned for ``UAVForest-v0``).
+Pilots: those of :data:`evaluation.plan.PILOTS_3D`, the suite's: ``mpc`` (the MPC in its
+3D planning mode, ``planning="3d"``), ``mpc_columns`` (the same MPC in the column mode it
+flies ``UAVForest-v0`` with), ``apf`` (the APF with its 3D settings: each azimuth sector's
+nearest return pushes once, ``repulsion="sectors"``, from 0.8 m; chosen on tuning seeds
+1000-1007, docs/pilots.md) and ``apf_rings`` (the APF as tuned for ``UAVForest-v0``).
 
 Run: python -m evaluation.flights3d --pilots mpc,mpc_columns,apf --seeds 1000-1009
      [--speed 1] [--out runs/flights3d]

@@ -1,5 +1,8 @@
 """What an evaluation flies: pilots, cells and seeds, expanded into picklable jobs.
 
+In the 3D world's cells the names of :data:`PILOTS_3D` are built with their 3D options
+(:meth:`PolicySource.build` with ``world3d=True``).
+
 Every planner flies the same seeds of every cell (a paired comparison; a cell is a preset
 at a commanded speed, tree density and condition, :mod:`evaluation.cells`). A cell whose
 forest is fixed (``ForestConfig.fixed_seed`` set, e.g. ``paper``) is flown once per

@@ -9,10 +9,11 @@ reads ground truth; ``planners/`` never imports it.
 
 It is :class:`planners.mpc.policy.MpcPolicy` unchanged (same options, optimisation,
 controller and commanded speed from ``obs["target_speed"]``, whatever the MPC does with
-them), except for one hook, ``_map_points``: the MPC maps the lidar returns of each
-step; the oracle, on its first step, maps the surface of every true trunk instead (the
-ring of voxels a lidar looking from every side would fill, in the MPC's own grid: same
-resolution, altitude band and inflation margin) and then ignores the lidar. So its Jump
+them), except for one hook, ``_map_points`` (:class:`PrivilegedMapPilot`): the MPC maps
+the lidar returns of each step; the oracle, on its first step, maps the surface of every
+true trunk instead (the ring of voxels a lidar looking from every side would fill, in the
+MPC's own grid: same resolution, altitude band and inflation margin) and then ignores the
+lidar. So its Jump
 Point Search path is a global path on the true forest with the MPC's own margin, and
 its collision cost sees the true trunks near it. It has no unknown space, so the MPC's
 safe speed (which slows where the lidar map has not seen) does not apply to it: the gap
@@ -21,6 +22,11 @@ to the MPC also holds what not seeing far enough costs in speed.
 Use: after ``reset(seed)``, call ``set_forest(trees, start, goal)`` with the episode's
 true forest (``env.unwrapped.forest``) before the first ``act``; acting without it
 raises ``RuntimeError``.
+
+The hook is :class:`PrivilegedMapPilot`, which the 3D world's oracle shares
+(:class:`evaluation.measurement.oracle3d.OraclePilot3D`: the MPC's 3D mode on the voxels
+the true capsules, spheres and terrain touch); each oracle only says which points of the
+truth fill the map (:meth:`PrivilegedMapPilot._truth_points`) and how it is handed over.
 """
 
 from __future__ import annotations
