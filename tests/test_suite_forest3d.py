@@ -117,3 +117,16 @@ def test_a_tiny_3d_cell_runs_end_to_end_and_resume_flies_only_what_is_missing(
     assert sorted(flown) == sorted((p, 1001, "forest3d_d0.06_c0.9_v2") for p in
                                    ("mpc", "mpc_columns", "apf", "oracle"))  # fmt: skip
     assert [r["seed"] for r in _rows(tmp_path)] == ["1000"] * 4 + ["1001"] * 4
+
+
+def test_paired_success_is_mcnemars_exact_test_on_the_discordant_forests():
+    from evaluation.reporting.statistics import paired_success
+
+    a = [True] * 7 + [False] * 2 + [True]
+    b = [False] * 6 + [True, False, True, True]
+    test = paired_success(a, b)
+    assert (test.only_a, test.only_b, test.both, test.neither, test.n) == (6, 1, 2, 1, 10)
+    assert test.p_value == pytest.approx(binomtest(6, 7, 0.5).pvalue)
+    assert paired_success([True], [True]).p_value == 1.0
+    with pytest.raises(ValueError, match="pair up"):
+        paired_success([True, False], [True])
