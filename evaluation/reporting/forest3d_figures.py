@@ -3,11 +3,14 @@
 - ``<cell>_scene3d.png``: one forest in 3D (``mpl_toolkits.mplot3d``): its trunks,
   branches, limbs and logs as capsules (drawn as their cylinders), canopy and bushes as
   spheres, the terrain as a surface, and every pilot's true flown path on it (from the
-  cell's showcase seed, :data:`evaluation.store.WORLD3D_ARRAYS`); the ground truth is the
-  measurement side's, the pilots never saw it.
+  cell's showcase seed, :data:`evaluation.store.WORLD3D_ARRAYS`), drawn over the shapes;
+  below it the paths' altitude against x over the terrain's profile under them (in a
+  dense forest the 3D view hides much of a path). The ground truth is the measurement
+  side's, the pilots never saw it.
 - ``forest3d_success.png``: success rate against cell (density x share of 3D obstacles),
-  one panel per commanded speed, a line per pilot with its Wilson 95% band (the
-  summary's intervals, scipy.stats).
+  one panel per commanded speed, a line per pilot with its Wilson 95% interval as a bar
+  at each cell (the summary's intervals, scipy.stats; filled bands of four pilots
+  overlapped into an unreadable blur).
 """
 
 from __future__ import annotations
@@ -68,8 +71,10 @@ def scene3d_figure(trajectories: Sequence[Trajectory], path: Path) -> Path:
             "scene3d_figure needs trajectories of the 3D world (their world3d arrays); "
             f"{trajectories[0].cell!r} is a 2D cell."
         )
-    figure = new_figure(13, 6.5, layout=None)
-    ax = figure.add_subplot(projection="3d")
+    figure = new_figure(13, 9.0, layout=None)
+    # computed_zorder off: the paths are drawn over the shapes instead of being sorted in
+    # among hundreds of translucent surfaces (mplot3d has no true depth buffer).
+    ax = figure.add_axes((0.0, 0.3, 1.0, 0.64), projection="3d", computed_zorder=False)
     heights = np.asarray(world["heights"])
     ceiling = 5.0
     if heights.size:
@@ -84,21 +89,23 @@ def scene3d_figure(trajectories: Sequence[Trajectory], path: Path) -> Path:
         # Grey-brown wood (thick trunks and logs darker than branches and limbs), so the
         # pilots' coloured paths stand out.
         kind_color = "#6e6259" if row[6] >= 0.09 else "#9a8f86"
-        ax.plot_surface(*_capsule_mesh(row), color=kind_color, alpha=0.55, linewidth=0,
-                        shade=True)  # fmt: skip
+        ax.plot_surface(*_capsule_mesh(row), color=kind_color, alpha=0.4, linewidth=0,
+                        shade=True, zorder=1)  # fmt: skip
     for row in np.asarray(world["spheres"]).reshape(-1, 4):
-        ax.plot_surface(*_sphere_mesh(row), color="#3f8f3f", alpha=0.18, linewidth=0)
+        ax.plot_surface(*_sphere_mesh(row), color="#3f8f3f", alpha=0.1, linewidth=0, zorder=1)
     order = [t.planner for t in trajectories]
     colors = {name: planner_colour(name, order) for name in order}
     for trajectory in trajectories:
         p = trajectory.positions
         label = f"{trajectory.planner}: {trajectory.outcome}"
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colors[trajectory.planner], linewidth=2.4,
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colors[trajectory.planner], linewidth=2.6,
                 label=label, zorder=10)  # fmt: skip
-        ax.scatter(*p[-1], color=colors[trajectory.planner], s=25, zorder=11)
+        ax.scatter(*p[-1], color=colors[trajectory.planner], s=25, zorder=11, depthshade=False)
     start, goal = trajectories[0].start, trajectories[0].goal
-    ax.scatter(*start, color="black", marker="o", s=60, label="start", zorder=12)
-    ax.scatter(*goal, color="red", marker="*", s=160, label="goal", zorder=12)
+    ax.scatter(*start, color="black", marker="o", s=60, label="start", zorder=12,
+               depthshade=False)  # fmt: skip
+    ax.scatter(*goal, color="red", marker="*", s=220, label="goal", zorder=12,
+               depthshade=False)  # fmt: skip
     xs_all = np.concatenate([t.positions[:, 0] for t in trajectories] + [[start[0], goal[0]]])
     ax.set_xlim(float(xs_all.min()) - 1, float(xs_all.max()) + 1)
     ax.set_ylim(-6, 6)
@@ -116,14 +123,40 @@ def scene3d_figure(trajectories: Sequence[Trajectory], path: Path) -> Path:
         f"3D forest\n({counts}: trunks, branches, limbs and logs grey-brown, canopy and "
         "bushes green, terrain tan; the privileged oracle knew them, the others saw lidar)",
         fontsize=10,
+        y=0.99,
     )
-    figure.subplots_adjust(left=0, right=1, bottom=0, top=0.95)
+    _profile(figure.add_axes((0.07, 0.06, 0.88, 0.22)), trajectories, world, colors)
     return save(figure, path)
+
+
+def _profile(ax: Any, trajectories: Sequence[Trajectory], world: Mapping[str, np.ndarray],
+             colors: Mapping[str, str]) -> None:  # fmt: skip
+    """Each path's altitude [m] against x [m], over the terrain's height under it."""
+    heights = np.asarray(world["heights"])
+    for trajectory in trajectories:
+        p = trajectory.positions
+        ax.plot(p[:, 0], p[:, 2], color=colors[trajectory.planner], linewidth=1.8,
+                label=trajectory.planner)  # fmt: skip
+        if heights.size:
+            origin, cell = np.asarray(world["terrain_origin"]), float(world["terrain_cell"])
+            i = np.clip(((p[:, 0] - origin[0]) / cell).round().astype(int), 0, len(heights) - 1)
+            j = np.clip(((p[:, 1] - origin[1]) / cell).round().astype(int), 0,
+                        heights.shape[1] - 1)  # fmt: skip
+            ax.plot(p[:, 0], heights[i, j], color=colors[trajectory.planner], linewidth=0.8,
+                    linestyle=":", alpha=0.8)  # fmt: skip
+    start, goal = trajectories[0].start, trajectories[0].goal
+    ax.scatter([start[0]], [start[2]], color="black", s=40, zorder=5)
+    ax.scatter([goal[0]], [goal[2]], color="red", marker="*", s=160, zorder=5)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_ylim(0, 5)
+    ax.grid(alpha=0.3)
+    ax.set_title("altitude along the course (dotted: the terrain under each path)", fontsize=9)
 
 
 def success_by_cell_figure(summary: Mapping[str, Any], planners: Sequence[str], path: Path) -> Path:
     """Success rate per 3D cell (density x share of 3D obstacles on the x axis), a panel
-    per commanded speed, a line and a Wilson 95% band per pilot."""
+    per commanded speed, a line per pilot with its Wilson 95% interval bars."""
     cells = world3d_cells(summary)
     if not cells:
         raise ValueError("success_by_cell_figure: the summary has no cell of the 3D world.")
@@ -155,7 +188,6 @@ def success_by_cell_figure(summary: Mapping[str, Any], planners: Sequence[str], 
             label = f"{planner} (privileged)" if planner in privileged else planner
             style = "--" if planner in privileged else "-"
             ax.plot(shift, rate, style, marker="o", color=colors[planner], label=label)
-            ax.fill_between(shift, low, high, color=colors[planner], alpha=0.12)
             ax.errorbar(shift, rate, yerr=[np.subtract(rate, low), np.subtract(high, rate)],
                         fmt="none", ecolor=colors[planner], alpha=0.6, capsize=3)  # fmt: skip
         ax.set_xticks(x, [f"{d:g} /m²\nshare {c:g}" for d, c in tiers], fontsize=9)
@@ -168,7 +200,7 @@ def success_by_cell_figure(summary: Mapping[str, Any], planners: Sequence[str], 
     n = {summary["cells"][c][p]["episodes"] for c in cells for p in summary["cells"][c]}
     figure.suptitle(
         f"UAVForest3D-v0: success against cell, every pilot on the same forests\n"
-        f"({'/'.join(str(v) for v in sorted(n))} a cell; bars and bands: Wilson 95%)",
+        f"({'/'.join(str(v) for v in sorted(n))} a cell; bars: Wilson 95% intervals)",
         fontsize=10,
     )
     return save(figure, path)
