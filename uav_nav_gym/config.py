@@ -20,9 +20,9 @@ PresetName = Literal["default", "sparse", "dense", "paper", "forest3d"]
 MAX_TARGET_SPEED = 5.0
 """Upper bound of a commanded cruise speed [m/s] (and of ``obs["target_speed"]``)."""
 PRESET_NAMES: tuple[str, ...] = ("default", "sparse", "dense", "paper")
-"""The presets of the 2D world (``UAVForest-v0``): what the evaluation suites fly."""
+"""The presets of the 2D world (``UAVForest-v0``), flown by every suite but ``forest3d``."""
 PRESET_NAMES_3D: tuple[str, ...] = ("forest3d",)
-"""The presets of the 3D world (``UAVForest3D-v0``); not yet flown by the evaluation."""
+"""The presets of the 3D world (``UAVForest3D-v0``), flown by the ``forest3d`` suite."""
 WorldName = Literal["forest", "forest3d"]
 MAX_PHYSICS_RATE = 10_000.0
 """Upper bound of ``EnvConfig.physics_rate`` [Hz] (1,000 RK4 substeps per 0.1 s step)."""
