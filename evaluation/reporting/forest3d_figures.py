@@ -104,8 +104,10 @@ def scene3d_figure(trajectories: Sequence[Trajectory], path: Path) -> Path:
     start, goal = trajectories[0].start, trajectories[0].goal
     ax.scatter(*start, color="black", marker="o", s=60, label="start", zorder=12,
                depthshade=False)  # fmt: skip
-    ax.scatter(*goal, color="red", marker="*", s=220, label="goal", zorder=12,
-               depthshade=False)  # fmt: skip
+    goal_marker = ax.scatter(*goal, color="red", marker="*", s=220, label="goal", zorder=12,
+                             depthshade=False)  # fmt: skip
+    # The goal lies at the box's far end, where the zoomed box meets the axes' edge.
+    goal_marker.set_clip_on(False)
     xs_all = np.concatenate([t.positions[:, 0] for t in trajectories] + [[start[0], goal[0]]])
     ax.set_xlim(float(xs_all.min()) - 1, float(xs_all.max()) + 1)
     ax.set_ylim(-6, 6)
