@@ -129,7 +129,8 @@ def condition_effects(
     Args:
         rows: episodes.csv rows of the plan.
         planners: pilots, in table order.
-        cells: per cell ``{"name", "preset", "condition", "density", "target_speed"}``.
+        cells: per cell ``{"name", "preset", "condition", "density", "clutter",
+            "target_speed"}`` (:meth:`evaluation.cells.Cell.axes`; ``clutter`` None in 2D).
 
     Returns:
         Entries ``{cell, nominal_cell, condition, family, severity, severity_label,

@@ -386,7 +386,8 @@ def summarize(
     """The content of summary.json: only the rows of this plan's planners and cells.
 
     Args:
-        cells: per cell, ``{"name", "preset", "condition", "density", "target_speed"}``.
+        cells: per cell, ``{"name", "preset", "condition", "density", "clutter",
+            "target_speed"}`` (:meth:`evaluation.cells.Cell.axes`; ``clutter`` None in 2D).
     """
     summary: dict[str, Any] = {
         "note": NOTE,
