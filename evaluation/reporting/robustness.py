@@ -129,7 +129,8 @@ def condition_effects(
     Args:
         rows: episodes.csv rows of the plan.
         planners: pilots, in table order.
-        cells: per cell ``{"name", "preset", "condition", "density", "target_speed"}``.
+        cells: per cell ``{"name", "preset", "condition", "density", "clutter",
+            "target_speed"}`` (:meth:`evaluation.cells.Cell.axes`; ``clutter`` None in 2D).
 
     Returns:
         Entries ``{cell, nominal_cell, condition, family, severity, severity_label,
@@ -140,7 +141,10 @@ def condition_effects(
     """
 
     def axes(cell: Mapping[str, Any]) -> tuple[Any, ...]:
-        return (cell["preset"], float(cell["target_speed"]), float(cell["density"]))
+        return (
+            cell["preset"], float(cell["target_speed"]), float(cell["density"]),
+            cell.get("clutter"),
+        )  # fmt: skip
 
     nominal = {axes(c): c["name"] for c in cells if c["condition"] == NOMINAL}
     by_key = {(r["planner"], r["cell"], int(r["seed"])): r for r in rows}
