@@ -137,7 +137,14 @@ def _window(offset, radius, rotation, rings, cast_range):
         ux = r00 * wx + r10 * wy + r20 * wz
         uy = r01 * wx + r11 * wy + r21 * wz
         uz = r02 * wx + r12 * wy + r22 * wz
-        alpha = math.asin(min(radius / dist, 1.0)) + _WINDOW_MARGIN
+        # The ball's angular radius asin(sine), bounded above without the trigonometry:
+        # asin(s) <= s / sqrt(1 - s^2) (= tan(asin s)), within s^3 / 3 of it (~1e-3 rad
+        # for the usual s ~ 0.15, against ~0.03 rad between beams); near s = 1 asin itself.
+        sine = min(radius / dist, 1.0)
+        if sine < 0.5:
+            alpha = sine / math.sqrt(1.0 - sine * sine) + _WINDOW_MARGIN
+        else:
+            alpha = math.asin(sine) + _WINDOW_MARGIN
         elevation = math.asin(max(min(uz / dist, 1.0), -1.0))
         if channels > 1:
             # The rings are evenly spaced: floor and ceil widen the run.
@@ -149,7 +156,12 @@ def _window(offset, radius, rotation, rings, cast_range):
         elif abs(elevation) > alpha:
             return 0, -1, 0, 0
         if abs(elevation) + alpha < 0.5 * math.pi:  # else the cap holds a pole
-            spread = math.asin(min(math.sin(alpha) / math.cos(elevation), 1.0)) + _WINDOW_MARGIN
+            # sin(asin(sine) + margin) <= sine + margin, and cos(elevation) is the centre's
+            # horizontal share of its distance: the spread without sin or cos, as wide or
+            # wider (the margins cover the rounding).
+            level = math.sqrt(ux * ux + uy * uy) / dist
+            widest = sine + 2.0 * _WINDOW_MARGIN
+            spread = math.asin(min(widest / level, 1.0)) + _WINDOW_MARGIN
             azimuth = math.atan2(uy, ux)
             step = 2.0 * math.pi / bins
             first = math.ceil((azimuth - spread) / step)
