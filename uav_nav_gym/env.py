@@ -425,22 +425,28 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                     COLLISION_SAMPLE_SPACING,
                 )
             )
+            scanned = None
         else:
             # The same dynamics; the clearance to every shape and the terrain of the 3D
-            # forest, sampled along the substeps as in the 2D world.
-            advanced = simulation.AdvanceResult._make(
-                simulation3d.advance3d(
-                    self._state,
-                    self._commands,
-                    wind,
-                    vehicle.gravity,
-                    true.drag,
-                    true.attitude_time_constant,
-                    self.config.control_period / self._substeps,
-                    self._forest3d.scene,
-                    COLLISION_SAMPLE_SPACING,
-                )
+            # forest, sampled along the substeps as in the 2D world; and the new state's
+            # scan in the same compiled call (simulation3d's docstring: one crossing with
+            # the scene, not two). This step's spurious returns are drawn here, after the
+            # wind, as they were in the scan after the step: nothing between the two draws
+            # from np_random, so the same seed gives the same episode.
+            stepped = simulation3d.step3d(
+                self._state,
+                self._commands,
+                wind,
+                vehicle.gravity,
+                true.drag,
+                true.attitude_time_constant,
+                self.config.control_period / self._substeps,
+                self._forest3d.scene,
+                COLLISION_SAMPLE_SPACING,
+                *self._scan3d_arguments(),
             )
+            advanced = simulation.AdvanceResult._make(stepped[:7])
+            scanned = stepped[7:]
         state = self._state = advanced.state
         path_low, path_high = advanced.path_low, advanced.path_high
         clearance, swept = advanced.end_clearance, advanced.swept_clearance
@@ -488,7 +494,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._goal_distance = goal_distance
         if self.render_mode is not None:
             self._trajectory.append(position)
-        obs = self._observe()
+        obs = self._observe(scanned)
         info = self._info(
             acceleration=advanced.acceleration,
             rotor_acceleration=rotor_acceleration,
@@ -646,11 +652,16 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self._actuation = ActuationQueue(self._substeps, commands[-1])
         self._actuation.schedule(np.array(row), delay, commands)
 
-    def _observe(self) -> dict[str, np.ndarray]:
+    def _observe(self, scanned: tuple[np.ndarray, ...] | None = None) -> dict[str, np.ndarray]:
+        """The observation of the current state; in the 3D world ``scanned`` is its
+        observation arrays when :func:`simulation3d.step3d` already made them (None: scan
+        here)."""
         state = self._state
         lidar = self.config.lidar
         faults = self._faults
-        if self._forest3d is not None:
+        if scanned is not None:
+            points, hits, ranges, position, velocity, self._quaternion = scanned
+        elif self._forest3d is not None:
             points, hits, ranges, position, velocity, self._quaternion = self._scan3d(state)
         elif faults is None:
             points, hits, ranges, position, velocity, self._quaternion = simulation.observe(
@@ -696,6 +707,13 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         """The 3D world's observation arrays (:func:`simulation3d.observe3d`), with this
         episode's lidar faults when it has them (drawn as in the 2D world)."""
         assert self._forest3d is not None
+        return simulation3d.observe3d(state, self._forest3d.scene, *self._scan3d_arguments())
+
+    def _scan3d_arguments(self) -> tuple[Any, ...]:
+        """The arguments after the scene of :func:`simulation3d.observe3d` (and the last
+        of :func:`simulation3d.step3d`): the beams, the observation's bounds and the lidar
+        faults tuple, this step's spurious returns drawn from ``np_random`` when the
+        episode has clutter."""
         beams = self._beams3d
         faults = self._faults
         if faults is None:
@@ -710,9 +728,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             sensed, dead = faults.sensed_range, faults.dead
             clutter = faults.clutter_draws(self.config.lidar.num_rays, self.np_random)
             low, high = faults.clutter_range
-        return simulation3d.observe3d(
-            state,
-            self._forest3d.scene,
+        return (
             beams,
             self._obs_low,
             self._obs_high,

@@ -1,11 +1,14 @@
 """One control step of the 3D world (``UAVForest3D-v0``), compiled: the same dynamics as
 :mod:`uav_nav_gym.simulation`, the collision geometry of :mod:`uav_nav_gym.geometry3d`.
 
-The env calls :func:`advance3d` and :func:`observe3d` once per step each, as it calls
-:func:`~uav_nav_gym.simulation.advance` and :func:`~uav_nav_gym.simulation.observe` in the
-2D world; they take the vehicle, the lidar and the bounds flat, for the same reason
-(``uav_nav_gym.simulation``'s docstring), and the scene as one
-:class:`~uav_nav_gym.geometry3d.Scene`.
+The env's step calls :func:`step3d` once: :func:`advance3d` then :func:`observe3d` of the
+new state in one compiled call (the 2D world's step calls
+:func:`~uav_nav_gym.simulation.advance` and :func:`~uav_nav_gym.simulation.observe`), since
+crossing numba's boundary with the scene, a :class:`~uav_nav_gym.geometry3d.Scene` of
+eight arrays, costs some microseconds per call and nothing the env does between the two
+needs the observation; its reset calls :func:`observe3d` alone. They take the vehicle, the
+lidar's bounds and faults flat, for the reason ``uav_nav_gym.simulation``'s docstring
+gives.
 
 **Clearance along the path.** As in the 2D world the path flown in a step is the polyline
 through the positions at the start of the period and after each RK4 substep; the clearance
@@ -35,7 +38,7 @@ from uav_nav_gym.simulation import (
     own_state_into,
 )
 
-__all__ = ["FAR", "advance3d", "observe3d", "path_clearance3d", "start_clearance"]
+__all__ = ["FAR", "advance3d", "observe3d", "path_clearance3d", "start_clearance", "step3d"]
 
 FAR = 1.0e3
 """Clearances are reported up to this distance [m] (only a vehicle far off the terrain's
@@ -264,3 +267,50 @@ def observe3d(
     )
     own_state_into(state, bounds, out)
     return out.points, out.hits, out.ranges, out.position, out.velocity, out.quaternion
+
+
+@numba.njit(cache=True)
+def step3d(
+    state: np.ndarray,
+    commands: np.ndarray,
+    wind: np.ndarray,
+    gravity: float,
+    drag: np.ndarray,
+    attitude_time_constant: float,
+    dt: float,
+    scene: Scene,
+    spacing: float,
+    beams: Beams,
+    position_low: np.ndarray,
+    position_high: np.ndarray,
+    velocity_bound: float,
+    faults: tuple,
+) -> tuple:
+    """:func:`advance3d` and then :func:`observe3d` of the state it reached, in one
+    compiled call (the module docstring says why); the arguments are theirs, in order.
+
+    Returns:
+        The 7 fields :func:`advance3d` returns, then the 6 :func:`observe3d` returns: a
+        plain tuple of 13.
+    """
+    current, acceleration, rotor_acceleration, end, swept, low, high = advance3d(
+        state, commands, wind, gravity, drag, attitude_time_constant, dt, scene, spacing
+    )
+    points, hits, ranges, position, velocity, quaternion = observe3d(
+        current, scene, beams, position_low, position_high, velocity_bound, faults
+    )
+    return (
+        current,
+        acceleration,
+        rotor_acceleration,
+        end,
+        swept,
+        low,
+        high,
+        points,
+        hits,
+        ranges,
+        position,
+        velocity,
+        quaternion,
+    )
