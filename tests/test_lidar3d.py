@@ -9,7 +9,9 @@ scenes with random capsules, spheres and terrain) the two must agree within 1e-5
 every beam (they are in fact equal bit for bit) and flag the same beams as hits.
 :func:`uav_nav_gym.simulation3d.path_clearance3d` leaves out the shapes that cannot be
 nearest; against the clearance to the whole scene at the same samples, it must give the
-same values and so the same collisions.
+same values and so the same collisions. :func:`uav_nav_gym.simulation3d.step3d` (the env's
+one compiled call per step) must return what :func:`~uav_nav_gym.simulation3d.advance3d`
+and then :func:`~uav_nav_gym.simulation3d.observe3d` return, bit for bit.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import pytest
 from uav_nav_gym import dynamics, lidar3d
 from uav_nav_gym.config import LIDAR_3D, Forest3DConfig
 from uav_nav_gym.geometry3d import cast, clearance, make_scene, terrain_height
-from uav_nav_gym.simulation3d import FAR, path_clearance3d
+from uav_nav_gym.simulation3d import FAR, advance3d, observe3d, path_clearance3d, step3d
 from uav_nav_gym.world3d import generate_forest3d
 
 RANGE = LIDAR_3D.max_range
@@ -131,3 +133,37 @@ def test_collision_along_the_substeps_matches_the_whole_scene(kind, seed):
         assert (least < RADIUS) == (brute_least < RADIUS)  # the same collision
         collisions += brute_least < RADIUS
     assert collisions > 0 or kind == "forest"
+
+
+def test_the_windows_angular_radius_bound_is_never_below_asin():
+    # The window takes s / sqrt(1 - s^2) for asin(s) below s = 0.5 (then asin itself),
+    # and sine + margin for sin(asin(s) + margin): both must bound from above.
+    sine = np.r_[np.linspace(0.0, 0.5, 200_001), np.geomspace(1e-12, 0.5, 2_001)]
+    assert (sine / np.sqrt(1.0 - sine * sine) >= np.arcsin(sine)).all()
+    margin = 1e-6
+    assert (sine + 2.0 * margin >= np.sin(np.arcsin(sine) + margin)).all()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_step3d_is_advance3d_then_observe3d_bit_for_bit(seed):
+    scene, xs, ys = _forest_scene(seed)
+    beams = lidar3d.beams(LIDAR_3D)
+    rng = np.random.default_rng(seed)
+    n = beams.body_directions.shape[0]
+    low, high = np.array([-1.0, -6.0, -1.0]), np.array([31.0, 6.0, 6.0])
+    for origin, _ in _poses(scene, xs, ys, rng, 4):
+        state = np.r_[origin, rng.normal(0, 1.0, 3), rng.uniform(-0.4, 0.4, 3)]
+        commands = np.c_[rng.uniform(8.0, 12.0, 10), rng.uniform(-0.3, 0.3, (10, 3))]
+        dynamic = (state, commands, rng.normal(0, 1, (10, 3)), 9.81, np.full(3, 0.3), 0.1, 0.01)
+        # Faults on half of the poses: a shorter range, dead beams and spurious returns.
+        if rng.uniform() < 0.5:
+            faults = (RANGE, np.zeros(n, dtype=np.bool_), np.empty(0), 0.0, 0.0)
+        else:
+            faults = (0.8 * RANGE, rng.uniform(size=n) < 0.1, rng.uniform(size=40), 0.3, 3.0)
+        lidar = (beams, low, high, 20.0, faults)
+        advanced = advance3d(*dynamic, scene, SPACING)
+        observed = observe3d(advanced[0], scene, *lidar)
+        stepped = step3d(*dynamic, scene, SPACING, *lidar)
+        assert len(stepped) == len(advanced) + len(observed)
+        for got, expected in zip(stepped, (*advanced, *observed), strict=True):
+            assert np.array_equal(np.asarray(got), np.asarray(expected))
