@@ -27,7 +27,12 @@ azimuth is within ``acos((cos alpha - sin phi sin e) / (cos phi cos e))`` of a. 
 that is one contiguous run of azimuth bins (wrapped), found in closed form; a lidar
 inside the bounding sphere visits every beam. A beam outside the window cannot meet the
 shape, so nothing is lost: the window is widened by ``_WINDOW_MARGIN`` rad against
-rounding. A capsule piece beyond the range or above or below the rings has no window
+rounding, and its trigonometry is replaced by upper bounds where they are cheap and tight
+(``alpha`` by ``s / sqrt(1 - s^2)`` >= ``asin(s)`` for ``s = R / D < 0.5``, within
+``s^3 / 3``; ``sin alpha`` by ``s`` plus the margin; ``cos e`` by the centre's horizontal
+share of its distance): a window may hold a beam more, never one fewer
+(``tests/test_lidar3d.py`` checks the bounds on a dense grid). A capsule piece beyond the
+range or above or below the rings has no window
 (found before the azimuth's trigonometry), and a beam of a piece's window that misses
 the piece's own ball is not tested there (it cannot first enter the shape in that piece;
 another piece's ball holds its entry, and its window holds the beam). The terrain is
@@ -38,7 +43,9 @@ above the scan's local terrain band at both ends skips it with one multiply.
 **Cost** (issue 25: the 3D env at >= 50% of the 2D env's steps/s; ``benchmarks/bench_env.py
 --only-world3d``). The per-beam intersectors take floats only: in numba 0.68 an array
 handed to an inlined function inside a loop costs atomic reference counts per call,
-which cost more than a beam that misses. The ranges are unchanged by every cull above
+which cost more than a beam that misses. A window's beam is tested against the piece's
+ball in one branch (about 60% meet it, so four separate tests were often mispredicted).
+The ranges are unchanged by every cull above
 (``tests/test_lidar3d.py``: bit for bit against ``cast`` on 24 random scenes).
 """
 
