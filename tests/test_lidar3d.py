@@ -163,7 +163,7 @@ def test_step3d_is_advance3d_then_observe3d_bit_for_bit(seed):
         lidar = (beams, low, high, 20.0, faults)
         advanced = advance3d(*dynamic, scene, SPACING)
         observed = observe3d(advanced[0], scene, *lidar)
-        stepped = step3d(*dynamic, scene, SPACING, *lidar)
+        stepped = step3d(*dynamic[:3], dynamic[3:], scene, SPACING, lidar)
         assert len(stepped) == len(advanced) + len(observed)
         for got, expected in zip(stepped, (*advanced, *observed), strict=True):
             assert np.array_equal(np.asarray(got), np.asarray(expected))

@@ -437,13 +437,15 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 self._state,
                 self._commands,
                 wind,
-                vehicle.gravity,
-                true.drag,
-                true.attitude_time_constant,
-                self.config.control_period / self._substeps,
+                (
+                    vehicle.gravity,
+                    true.drag,
+                    true.attitude_time_constant,
+                    self.config.control_period / self._substeps,
+                ),
                 self._forest3d.scene,
                 COLLISION_SAMPLE_SPACING,
-                *self._scan3d_arguments(),
+                self._scan3d_arguments(),
             )
             advanced = simulation.AdvanceResult._make(stepped[:7])
             scanned = stepped[7:]
@@ -710,8 +712,8 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return simulation3d.observe3d(state, self._forest3d.scene, *self._scan3d_arguments())
 
     def _scan3d_arguments(self) -> tuple[Any, ...]:
-        """The arguments after the scene of :func:`simulation3d.observe3d` (and the last
-        of :func:`simulation3d.step3d`): the beams, the observation's bounds and the lidar
+        """The arguments after the scene of :func:`simulation3d.observe3d` (as one tuple,
+        :func:`simulation3d.step3d`'s ``lidar``): the beams, the observation's bounds and the lidar
         faults tuple, this step's spurious returns drawn from ``np_random`` when the
         episode has clutter."""
         beams = self._beams3d

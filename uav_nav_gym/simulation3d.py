@@ -274,25 +274,29 @@ def step3d(
     state: np.ndarray,
     commands: np.ndarray,
     wind: np.ndarray,
-    gravity: float,
-    drag: np.ndarray,
-    attitude_time_constant: float,
-    dt: float,
+    vehicle: tuple,
     scene: Scene,
     spacing: float,
-    beams: Beams,
-    position_low: np.ndarray,
-    position_high: np.ndarray,
-    velocity_bound: float,
-    faults: tuple,
+    lidar: tuple,
 ) -> tuple:
     """:func:`advance3d` and then :func:`observe3d` of the state it reached, in one
-    compiled call (the module docstring says why); the arguments are theirs, in order.
+    compiled call (the module docstring says why).
+
+    Args:
+        state, commands, wind, scene, spacing: as :func:`advance3d`.
+        vehicle: the plain tuple ``(gravity, drag, attitude_time_constant, dt)`` of
+            :func:`advance3d`'s arguments of those names.
+        lidar: the plain tuple ``(beams, position_low, position_high, velocity_bound,
+            faults)`` of :func:`observe3d`'s arguments after the scene. Plain tuples, not
+            NamedTuples: numba's dispatcher types a NamedTuple argument slower on every
+            call (``uav_nav_gym.simulation``'s docstring).
 
     Returns:
         The 7 fields :func:`advance3d` returns, then the 6 :func:`observe3d` returns: a
         plain tuple of 13.
     """
+    gravity, drag, attitude_time_constant, dt = vehicle
+    beams, position_low, position_high, velocity_bound, faults = lidar
     current, acceleration, rotor_acceleration, end, swept, low, high = advance3d(
         state, commands, wind, gravity, drag, attitude_time_constant, dt, scene, spacing
     )
