@@ -27,7 +27,12 @@ azimuth is within ``acos((cos alpha - sin phi sin e) / (cos phi cos e))`` of a. 
 that is one contiguous run of azimuth bins (wrapped), found in closed form; a lidar
 inside the bounding sphere visits every beam. A beam outside the window cannot meet the
 shape, so nothing is lost: the window is widened by ``_WINDOW_MARGIN`` rad against
-rounding. A capsule piece beyond the range or above or below the rings has no window
+rounding, and its trigonometry is replaced by upper bounds where they are cheap and tight
+(``alpha`` by ``s / sqrt(1 - s^2)`` >= ``asin(s)`` for ``s = R / D < 0.5``, within
+``s^3 / 3``; ``sin alpha`` by ``s`` plus the margin; ``cos e`` by the centre's horizontal
+share of its distance): a window may hold a beam more, never one fewer
+(``tests/test_lidar3d.py`` checks the bounds on a dense grid). A capsule piece beyond the
+range or above or below the rings has no window
 (found before the azimuth's trigonometry), and a beam of a piece's window that misses
 the piece's own ball is not tested there (it cannot first enter the shape in that piece;
 another piece's ball holds its entry, and its window holds the beam). The terrain is
@@ -38,7 +43,9 @@ above the scan's local terrain band at both ends skips it with one multiply.
 **Cost** (issue 25: the 3D env at >= 50% of the 2D env's steps/s; ``benchmarks/bench_env.py
 --only-world3d``). The per-beam intersectors take floats only: in numba 0.68 an array
 handed to an inlined function inside a loop costs atomic reference counts per call,
-which cost more than a beam that misses. The ranges are unchanged by every cull above
+which cost more than a beam that misses. A window's beam is tested against the piece's
+ball in one branch (about 60% meet it, so four separate tests were often mispredicted).
+The ranges are unchanged by every cull above
 (``tests/test_lidar3d.py``: bit for bit against ``cast`` on 24 random scenes).
 """
 
@@ -137,7 +144,14 @@ def _window(offset, radius, rotation, rings, cast_range):
         ux = r00 * wx + r10 * wy + r20 * wz
         uy = r01 * wx + r11 * wy + r21 * wz
         uz = r02 * wx + r12 * wy + r22 * wz
-        alpha = math.asin(min(radius / dist, 1.0)) + _WINDOW_MARGIN
+        # The ball's angular radius asin(sine), bounded above without the trigonometry:
+        # asin(s) <= s / sqrt(1 - s^2) (= tan(asin s)), within s^3 / 3 of it (~1e-3 rad
+        # for the usual s ~ 0.15, against ~0.03 rad between beams); near s = 1 asin itself.
+        sine = min(radius / dist, 1.0)
+        if sine < 0.5:
+            alpha = sine / math.sqrt(1.0 - sine * sine) + _WINDOW_MARGIN
+        else:
+            alpha = math.asin(sine) + _WINDOW_MARGIN
         elevation = math.asin(max(min(uz / dist, 1.0), -1.0))
         if channels > 1:
             # The rings are evenly spaced: floor and ceil widen the run.
@@ -149,7 +163,12 @@ def _window(offset, radius, rotation, rings, cast_range):
         elif abs(elevation) > alpha:
             return 0, -1, 0, 0
         if abs(elevation) + alpha < 0.5 * math.pi:  # else the cap holds a pole
-            spread = math.asin(min(math.sin(alpha) / math.cos(elevation), 1.0)) + _WINDOW_MARGIN
+            # sin(asin(sine) + margin) <= sine + margin, and cos(elevation) is the centre's
+            # horizontal share of its distance: the spread without sin or cos, as wide or
+            # wider (the margins cover the rounding).
+            level = math.sqrt(ux * ux + uy * uy) / dist
+            widest = sine + 2.0 * _WINDOW_MARGIN
+            spread = math.asin(min(widest / level, 1.0)) + _WINDOW_MARGIN
             azimuth = math.atan2(uy, ux)
             step = 2.0 * math.pi / bins
             first = math.ceil((azimuth - spread) / step)
@@ -279,11 +298,15 @@ def scan_ranges(
                     ray = row + column
                     column = column + 1 if column + 1 < bins else 0
                     along = wx * dx[ray] + wy * dy[ray] + wz * dz[ray]
-                    if ww - along * along > margin2 or along + margin < 0.0:
-                        continue
-                    if along - margin > best[ray]:
-                        continue
-                    if stamp[ray] != k:
+                    # One branch, not four: about 60% of the beams of a window meet the
+                    # ball, so each test of its own would be mispredicted often.
+                    meets = (
+                        (ww - along * along <= margin2)
+                        & (along + margin >= 0.0)
+                        & (along - margin <= best[ray])
+                        & (stamp[ray] != k)
+                    )
+                    if meets:
                         stamp[ray] = k
                         ray_ = (ox, oy, oz, dx[ray], dy[ray], dz[ray])
                         t = ray_shape(ray_, shape[0], shape[1], shape[2], best[ray])
