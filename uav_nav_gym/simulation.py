@@ -224,6 +224,40 @@ def path_clearance(trees: np.ndarray, path: np.ndarray, spacing: float) -> float
     return best
 
 
+@njit(cache=True, inline="always")
+def integrate_period(
+    state: np.ndarray,
+    commands: np.ndarray,
+    wind: np.ndarray,
+    gravity: float,
+    drag: np.ndarray,
+    attitude_time_constant: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One control period's RK4 integration and the box of the path flown in it, shared by
+    the 2D and 3D worlds' :func:`advance` (arguments as there).
+
+    Returns:
+        ``(state, acceleration, rotor_acceleration, path, low, high)``: the (9,) state at
+        the end, the (3,) accelerations of its last substep, the (S + 1, 3) positions at
+        the start and after each substep [m], and their (3,) lowest and highest
+        coordinates [m] (inline: the 2D step is timed in microseconds).
+    """
+    dynamics = DynamicsParameters(gravity, drag, attitude_time_constant)
+    acceleration = np.empty(3)
+    rotor_acceleration = np.empty(3)
+    substeps = commands.shape[0]
+    path = np.empty((substeps + 1, 3))
+    current = integrate(state, commands, wind, dynamics, dt, acceleration, rotor_acceleration, path)
+    low = path[0].copy()
+    high = path[0].copy()
+    for k in range(1, substeps + 1):
+        for i in range(3):
+            low[i] = min(low[i], path[k, i])
+            high[i] = max(high[i], path[k, i])
+    return current, acceleration, rotor_acceleration, path, low, high
+
+
 @njit(cache=True)
 def advance(
     state: np.ndarray,
@@ -261,18 +295,9 @@ def advance(
         docstring says why): name them with ``AdvanceResult._make(...)`` from Python,
         ``AdvanceResult(*...)`` in compiled code.
     """
-    dynamics = DynamicsParameters(gravity, drag, attitude_time_constant)
-    acceleration = np.empty(3)
-    rotor_acceleration = np.empty(3)
-    substeps = commands.shape[0]
-    path = np.empty((substeps + 1, 3))
-    current = integrate(state, commands, wind, dynamics, dt, acceleration, rotor_acceleration, path)
-    low = path[0].copy()
-    high = path[0].copy()
-    for k in range(1, substeps + 1):
-        for i in range(3):
-            low[i] = min(low[i], path[k, i])
-            high[i] = max(high[i], path[k, i])
+    current, acceleration, rotor_acceleration, path, low, high = integrate_period(
+        state, commands, wind, gravity, drag, attitude_time_constant, dt
+    )
     return (
         current,
         acceleration,

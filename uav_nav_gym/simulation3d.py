@@ -29,12 +29,13 @@ import math
 import numba
 import numpy as np
 
-from uav_nav_gym.dynamics import DynamicsParameters, integrate, rotation_matrix
+from uav_nav_gym.dynamics import rotation_matrix
 from uav_nav_gym.geometry3d import Scene, clearance, terrain_height
 from uav_nav_gym.lidar3d import Beams, scan3d_into
 from uav_nav_gym.simulation import (
     ObservationBounds,
     empty_observation,
+    integrate_period,
     own_state_into,
 )
 
@@ -208,18 +209,9 @@ def advance3d(
         The fields of :class:`~uav_nav_gym.simulation.AdvanceResult` in order, as a plain
         tuple; its clearances are to the nearest surface of ``scene`` (terrain included).
     """
-    dynamics = DynamicsParameters(gravity, drag, attitude_time_constant)
-    acceleration = np.empty(3)
-    rotor_acceleration = np.empty(3)
-    substeps = commands.shape[0]
-    path = np.empty((substeps + 1, 3))
-    current = integrate(state, commands, wind, dynamics, dt, acceleration, rotor_acceleration, path)
-    low = path[0].copy()
-    high = path[0].copy()
-    for k in range(1, substeps + 1):
-        for i in range(3):
-            low[i] = min(low[i], path[k, i])
-            high[i] = max(high[i], path[k, i])
+    current, acceleration, rotor_acceleration, path, low, high = integrate_period(
+        state, commands, wind, gravity, drag, attitude_time_constant, dt
+    )
     end, swept = path_clearance3d(scene, path, spacing)
     return current, acceleration, rotor_acceleration, end, swept, low, high
 
