@@ -303,6 +303,27 @@ def _distance(a, b):
 
 
 @numba.njit(cache=True)
+def _neighbours(v, nx, ny, nz, out):
+    """Fill ``out`` (26,) with the grid neighbours of voxel index ``v`` (flat, C order over
+    (nx, ny, nz)) that lie inside the grid, in a fixed order; return their count."""
+    k0 = v % nz
+    j0 = (v // nz) % ny
+    i0 = v // (ny * nz)
+    count = 0
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            for dk in range(-1, 2):
+                a, b, c = i0 + di, j0 + dj, k0 + dk
+                if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
+                    continue
+                n = (a * ny + b) * nz + c
+                if n != v:
+                    out[count] = n
+                    count += 1
+    return count
+
+
+@numba.njit(cache=True)
 def _lazy_theta(nodes, shapes):
     """Lazy Theta* from ``nodes.s_node`` to ``nodes.g_node`` over the free voxels; returns
     (parent (nx*ny*nz,) int64, -1 where unreached, expanded count, found)."""
@@ -316,6 +337,7 @@ def _lazy_theta(nodes, shapes):
     ps = np.empty(3)
     pn = np.empty(3)
     pq = np.empty(3)
+    around = np.empty(26, dtype=np.int64)
     g[s_node] = 0.0
     parent[s_node] = s_node
     _position(s_node, nodes, ps)
@@ -333,25 +355,17 @@ def _lazy_theta(nodes, shapes):
             if not ok:
                 # The lazy assumption failed: the best closed neighbour in sight.
                 best, best_g = -1, np.inf
-                k0 = s % nz
-                j0 = (s // nz) % ny
-                i0 = s // (ny * nz)
-                for di in range(-1, 2):
-                    for dj in range(-1, 2):
-                        for dk in range(-1, 2):
-                            a, b, c = i0 + di, j0 + dj, k0 + dk
-                            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                                continue
-                            q = (a * ny + b) * nz + c
-                            if q == s or not closed[q]:
-                                continue
-                            _position(q, nodes, pq)
-                            cand = g[q] + _distance(pq, ps)
-                            if cand >= best_g:
-                                continue
-                            ok = _sees(pq, ps, shapes)
-                            if ok:
-                                best, best_g = q, cand
+                for m in range(_neighbours(s, nx, ny, nz, around)):
+                    q = around[m]
+                    if not closed[q]:
+                        continue
+                    _position(q, nodes, pq)
+                    cand = g[q] + _distance(pq, ps)
+                    if cand >= best_g:
+                        continue
+                    ok = _sees(pq, ps, shapes)
+                    if ok:
+                        best, best_g = q, cand
                 if best < 0:
                     # No closed neighbour sees s: it waits for a later relaxation.
                     g[s] = np.inf
@@ -365,24 +379,16 @@ def _lazy_theta(nodes, shapes):
             return parent, expanded, True
         p = parent[s]
         _position(p, nodes, pq)
-        k0 = s % nz
-        j0 = (s // nz) % ny
-        i0 = s // (ny * nz)
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                for dk in range(-1, 2):
-                    a, b, c = i0 + di, j0 + dj, k0 + dk
-                    if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                        continue
-                    n = (a * ny + b) * nz + c
-                    if n == s or closed[n] or not (free[a, b, c] or n == g_node):
-                        continue
-                    _position(n, nodes, pn)
-                    cand = g[p] + _distance(pq, pn)
-                    if cand < g[n]:
-                        g[n] = cand
-                        parent[n] = p
-                        heapq.heappush(heap, (cand + _distance(pn, goal), -cand, n))
+        for m in range(_neighbours(s, nx, ny, nz, around)):
+            n = around[m]
+            if closed[n] or not (free[n // (ny * nz), (n // nz) % ny, n % nz] or n == g_node):
+                continue
+            _position(n, nodes, pn)
+            cand = g[p] + _distance(pq, pn)
+            if cand < g[n]:
+                g[n] = cand
+                parent[n] = p
+                heapq.heappush(heap, (cand + _distance(pn, goal), -cand, n))
     return parent, expanded, False
 
 
