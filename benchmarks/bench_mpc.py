@@ -21,7 +21,7 @@ import numpy as np
 from _mpc_ladder import TABLE_COLUMNS, headline, ladder_rows, recording, run_ladder
 
 from planners import make_policy
-from planners.mpc.policy import _blas_controller
+from planners.blas_threads import one_blas_thread
 from uav_nav_gym.env import UAVForestEnv
 
 
@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> None:
                 break
 
     chosen = [p for p in problems[:: args.every] if p.warm is not None]
-    with _blas_controller().limit(limits=1, user_api="blas"):
+    with one_blas_thread():
         result = run_ladder(chosen, args.repeats)
 
     outcome = "success" if info.get("is_success") else "failure or cut short"

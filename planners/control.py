@@ -107,19 +107,24 @@ class AttitudeThrustController:
         rotation = rotation_from_quaternion(obs["attitude"])
         body_velocity = rotation.T @ velocity
         drag = rotation @ (self._drag * body_velocity) * float(np.linalg.norm(velocity))
+        # From here on Python floats, with the array form's operations in its order (the
+        # same command, bit for bit, at a fraction of the cost: this runs every step).
         wanted = np.asarray(acceleration, dtype=np.float64)
         if disturbance is not None:
             wanted = wanted - np.asarray(disturbance, dtype=np.float64)
-        force = vehicle.mass * (wanted + drag)
-        force[2] += vehicle.mass * vehicle.gravity
-        force = _limit_tilt(force, vehicle.max_tilt)
-        thrust = float(np.linalg.norm(force))
+        (wx, wy, wz), (dx, dy, dz) = wanted.tolist(), drag.tolist()
+        mass = vehicle.mass
+        force = _limit_tilt(
+            mass * (wx + dx), mass * (wy + dy), mass * (wz + dz) + mass * vehicle.gravity,
+            vehicle.max_tilt,
+        )  # fmt: skip
+        thrust = math.sqrt(force[0] * force[0] + force[1] * force[1] + force[2] * force[2])
         current_yaw = yaw_from_quaternion(obs["attitude"])
         yaw_rate = self.gains.yaw * wrap_angle(yaw - current_yaw)
         limit = vehicle.max_yaw_rate
         heading = current_yaw + 0.5 * self.spec.control_period * max(-limit, min(limit, yaw_rate))
         cos_yaw, sin_yaw = math.cos(heading), math.sin(heading)
-        direction = force / thrust
+        direction = (force[0] / thrust, force[1] / thrust, force[2] / thrust)
         # Rz(-yaw) applied to the thrust direction.
         fx = cos_yaw * direction[0] + sin_yaw * direction[1]
         fy = -sin_yaw * direction[0] + cos_yaw * direction[1]
@@ -138,18 +143,15 @@ class AttitudeThrustController:
         return command_to_action(command, self.spec.vehicle)
 
 
-def _limit_tilt(force: np.ndarray, max_tilt: float) -> np.ndarray:
-    """``force`` with its angle from world z at most ``max_tilt``; vertical part kept.
+def _limit_tilt(fx: float, fy: float, fz: float, max_tilt: float) -> tuple[float, float, float]:
+    """The force (fx, fy, fz) [N] with its angle from world z at most ``max_tilt`` [rad];
+    vertical part kept.
 
     A downward or zero vertical demand is raised to a small upward thrust: a quadrotor
     cannot push down, and a finite direction keeps the attitude well defined.
     """
-    vertical = max(float(force[2]), 1e-3)
-    horizontal = force[:2]
-    horizontal_norm = float(np.linalg.norm(horizontal))
+    vertical = max(fz, 1e-3)
+    horizontal_norm = math.sqrt(fx * fx + fy * fy)
     limit = vertical * math.tan(max_tilt)
-    limited = np.empty(3)
     scale = limit / horizontal_norm if horizontal_norm > limit else 1.0
-    limited[:2] = horizontal * scale
-    limited[2] = vertical
-    return limited
+    return fx * scale, fy * scale, vertical

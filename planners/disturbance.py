@@ -163,21 +163,39 @@ class DisturbanceObserver:
         vehicle = self.spec.vehicle
         thrust = action_to_command(self._action, vehicle).thrust
         c = self._mean_weight
-        z_mean = z_body + c * (self._z_body - z_body)
-        predicted = thrust / vehicle.mass * z_mean - 0.5 * (drag + self._drag)
-        predicted[2] -= vehicle.gravity
-        measured = (velocity - self._velocity) / self.spec.control_period
-        residual = measured - predicted
-        if not np.all(np.isfinite(residual)):
+        period = self.spec.control_period
+        # Python floats, with the array form's operations in its order (the same estimate,
+        # bit for bit, at a fraction of the cost: this runs every step).
+        acceleration = thrust / vehicle.mass
+        residual = []
+        for axis, (z_now, z_before, drag_now, drag_before, v_now, v_before) in enumerate(
+            zip(
+                z_body.tolist(),
+                self._z_body.tolist(),
+                drag.tolist(),
+                self._drag.tolist(),
+                velocity.tolist(),
+                self._velocity.tolist(),
+                strict=True,
+            )
+        ):
+            predicted = acceleration * (z_now + c * (z_before - z_now)) - 0.5 * (
+                drag_now + drag_before
+            )
+            if axis == 2:
+                predicted -= vehicle.gravity
+            residual.append((v_now - v_before) / period - predicted)
+        if not all(map(math.isfinite, residual)):
             return
-        if float(np.linalg.norm(residual)) > self.parameters.outlier_acceleration:
+        rx, ry, rz = residual
+        if math.sqrt(rx * rx + ry * ry + rz * rz) > self.parameters.outlier_acceleration:
             return
-        self.residual = residual
+        self.residual = np.array(residual)
         gain = self.parameters.gain
         self.variance += gain * gain / (1.0 - gain)
         step_gain = self.variance / (self.variance + 1.0)
         self.variance *= 1.0 - step_gain
-        estimate = self.estimate + step_gain * (residual - self.estimate)
+        estimate = self.estimate + step_gain * (self.residual - self.estimate)
         self.estimate = self._clamped(estimate)
 
     def _clamped(self, estimate: np.ndarray) -> np.ndarray:

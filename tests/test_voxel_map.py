@@ -110,6 +110,26 @@ def test_occupied_points_returns_the_observed_cell_centres_within_the_radius():
     assert vmap.occupied_points([50.0, 50.0, 50.0], 1.0).shape == (0, 3)
 
 
+def test_occupied_columns_give_one_point_per_column_at_the_altitude():
+    rng = np.random.default_rng(5)
+    vmap = VoxelMap((-1.0, -2.0, 0.5), (3.0, 2.0, 2.5), resolution=0.1, inflation=0.3)
+    vmap.insert_points(rng.random((300, 3)) * [4, 4, 2] + [-1.0, -2.0, 0.5])
+    cells = np.argwhere(vmap.observed)
+    centres = vmap.index_to_world(cells)
+    for center, radius in (([1.0, 0.0, 1.4], 1.2), ([-0.9, 1.9, 0.6], 0.7), ([1.0, 0.0, 1.5], 9.0)):
+        near = np.linalg.norm(centres - np.array(center), axis=1) <= radius
+        # Brute force: the columns (i, j) of the cells in reach, in index order.
+        columns = sorted({(int(i), int(j)) for i, j, _ in cells[near]})
+        expected = np.array(
+            [[*vmap.index_to_world([i, j, 0])[:2], 1.25] for i, j in columns]
+        ).reshape(-1, 3)
+        got = vmap.occupied_columns(center, radius, 1.25)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    assert vmap.occupied_columns([50.0, 50.0, 50.0], 1.0, 1.0).shape == (0, 3)
+    with pytest.raises(ValueError, match="radius"):
+        vmap.occupied_columns([1.0, 0.0, 1.0], -1.0, 1.0)
+
+
 def test_nearest_free_leaves_the_inflated_region_by_the_shortest_way():
     vmap = VoxelMap((0, 0, 0), (3, 3, 3), resolution=0.1, inflation=0.25)
     vmap.insert_points([[1.55, 1.55, 1.55]])  # cell (15, 15, 15)

@@ -342,7 +342,9 @@ def wrap_angle(angle: float) -> float:
 
 def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     """(3, 3) rotation matrix of a (4,) quaternion (w, x, y, z), normalised first."""
-    w, x, y, z = np.asarray(quaternion, dtype=np.float64) / np.linalg.norm(quaternion)
+    # Python floats, not numpy scalars: the same IEEE operations in the same order (so the
+    # same matrix, bit for bit) at a fifth of the cost; the pilots call this every step.
+    w, x, y, z = (np.asarray(quaternion, dtype=np.float64) / np.linalg.norm(quaternion)).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

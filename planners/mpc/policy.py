@@ -75,8 +75,8 @@ asks the rotors for the plan's acceleration minus ``d``.
 Failures (no path, solver failure, non-finite numbers) fall back safely (previous plan
 shifted, or braking, or hovering toward the goal) and are recorded in ``diagnostics``;
 nothing raises into the episode loop. SciPy's SLSQP calls LAPACK, whose OpenBLAS threads
-cost 40x on these tiny problems when both cores are busy; the solve runs with BLAS limited
-to one thread (threadpoolctl).
+cost 40x on these tiny problems when both cores are busy; each decision runs with BLAS
+limited to one thread (:mod:`planners.blas_threads`).
 """
 
 from __future__ import annotations
@@ -91,9 +91,9 @@ from typing import Any, Literal
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
-from threadpoolctl import ThreadpoolController
 
 from planners.base import Observation, target_speed_of
+from planners.blas_threads import one_blas_thread
 from planners.blind_sector import BlindSectorMonitor, yaw_to_see_ahead
 from planners.control import AttitudeThrustController
 from planners.disturbance import DisturbanceObserver
@@ -446,6 +446,10 @@ class MpcPolicy:
         self.diagnostics = {}
 
     def act(self, obs: Observation) -> np.ndarray:
+        with one_blas_thread():
+            return self._decide(obs)
+
+    def _decide(self, obs: Observation) -> np.ndarray:
         started = time.perf_counter()
         position = np.asarray(obs["position"], dtype=np.float64)
         velocity = np.asarray(obs["velocity"], dtype=np.float64)
@@ -463,9 +467,10 @@ class MpcPolicy:
         map_time = time.perf_counter()
         replanned = self._update_path(position, goal)
         plan_time = time.perf_counter()
-        obstacles = voxels.occupied_points(position, self.planner.obstacle_radius)
         if self.parameters.obstacle_shape == "column":
-            obstacles = _as_columns(obstacles, position, voxels.resolution)
+            obstacles = voxels.occupied_columns(position, self.planner.obstacle_radius, position[2])
+        else:
+            obstacles = voxels.occupied_points(position, self.planner.obstacle_radius)
         free_distance, speed = self._safe_speed(position, velocity, disturbance, obstacles)
         reference = self._local_reference(position, goal, speed)
         x0 = np.zeros(9)
@@ -485,15 +490,14 @@ class MpcPolicy:
             self._planned_disturbance = disturbance
         solver = self._solver_for(disturbance)
         warm = solver.shifted(self._previous) if self._previous is not None else None
-        with _blas_controller().limit(limits=1, user_api="blas"):
-            solution = solver.solve(
-                x0,
-                reference,
-                obstacles,
-                warm,
-                disturbance=disturbance,
-                speed_target=speed if speed < self.parameters.reference_speed else None,
-            )
+        solution = solver.solve(
+            x0,
+            reference,
+            obstacles,
+            warm,
+            disturbance=disturbance,
+            speed_target=speed if speed < self.parameters.reference_speed else None,
+        )
         self._previous = solution
         action = self._track(obs, x0, solution, disturbance)
         self.observer.record(action)
@@ -904,6 +908,7 @@ def _load_kernels() -> None:
     point = np.full((1, 3), 0.5)
     voxels.insert_points(point)
     voxels.occupied_points(point[0], 1.0)
+    voxels.occupied_columns(point[0], 1.0, 0.5)
     voxels.integrate_scan(np.full(3, 0.1), np.full((2, 3), 0.9), np.array([True, False]))
     columns = voxels.blocked_columns
     grid = _planning_grid(columns)
@@ -920,25 +925,6 @@ def _load_kernels() -> None:
     sample_ray(path[0], np.array([1.0, 0.0]), 1.0, 0.1)
     voxels.voxel_states(sample_polyline3d(path, cumulative, start, cumulative[-1], 0.1)[1])
     sample_ray3d(path[0], np.array([1.0, 0.0, 0.0]), 1.0, 0.1)
-
-
-@functools.cache
-def _blas_controller() -> ThreadpoolController:
-    """One ThreadpoolController per process: building one scans the loaded libraries
-    (about 4 ms), so it is done once and reused for every solve."""
-    return ThreadpoolController()
-
-
-def _as_columns(points: np.ndarray, position: np.ndarray, resolution: float) -> np.ndarray:
-    """(M, 3) observed voxel centres moved to the vehicle's altitude, one per column; the
-    solver measures distances to them horizontally (``obstacle_shape="column"``), since an
-    occupied voxel blocks its whole column."""
-    if len(points) == 0:
-        return points
-    cells = np.floor(points[:, :2] / resolution).astype(np.int64)
-    _, first = np.unique(cells[:, 0] * 1_000_003 + cells[:, 1], return_index=True)
-    flat = points[first, :2]
-    return np.column_stack([flat, np.full(len(flat), position[2])])
 
 
 def _nearest_free_cell(blocked: np.ndarray, cell: np.ndarray) -> tuple[int, int, int] | None:

@@ -491,6 +491,40 @@ def _occupied_points(observed, column_cells, low, res, lo, hi, center, radius):
 
 
 @njit(cache=True)
+def _occupied_columns(observed, column_cells, low, res, lo, hi, center, radius, altitude):
+    """One point per column of the index box [lo, hi) holding an observed cell within
+    radius of center: the column's centre [m] at ``altitude`` [m], in (i, j) order."""
+    r2 = radius * radius
+    count = 0
+    for pass_ in range(2):  # count, then fill
+        if pass_ == 1:
+            out = np.empty((count, 3), np.float64)
+            count = 0
+        for i in range(lo[0], hi[0]):
+            x = low[0] + (i + 0.5) * res
+            dx2 = (x - center[0]) ** 2
+            if dx2 > r2:
+                continue
+            for j in range(lo[1], hi[1]):
+                y = low[1] + (j + 0.5) * res
+                dxy2 = dx2 + (y - center[1]) ** 2
+                if dxy2 > r2 or column_cells[i, j] == 0:
+                    continue
+                for k in range(lo[2], hi[2]):
+                    if not observed[i, j, k]:
+                        continue
+                    z = low[2] + (k + 0.5) * res
+                    if dxy2 + (z - center[2]) ** 2 <= r2:
+                        if pass_ == 1:
+                            out[count, 0] = x
+                            out[count, 1] = y
+                            out[count, 2] = altitude
+                        count += 1
+                        break
+    return out
+
+
+@njit(cache=True)
 def _column_lookup(points, low, res, column_blocked, stamp, blocked, seen):
     """Fill ``blocked`` and ``seen`` (K,) bool for the (X, Y) columns of ``points`` (K, 2+)
     world [m] (:meth:`VoxelMap.column_states`); a point outside the grid (or not finite)
@@ -556,7 +590,7 @@ def _voxel_lookup(points, low, res, inflated, stamp, blocked, seen):
 
 def _vector3(value, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (3,) or not all(map(math.isfinite, arr.tolist())):
         raise ValueError(f"{name} must be 3 finite numbers (x, y, z) [m], got {value!r}.")
     return arr
 
@@ -896,23 +930,49 @@ class VoxelMap:
         """(M, 3) float64 world centres [m] of occupied (not inflated) cells whose centre
         lies within ``radius`` [m] of ``center`` (3,) [m], in index order: the obstacle
         points for the MPC's collision cost (one point per voxel)."""
-        c = _vector3(center, "center")
-        if not (math.isfinite(radius) and radius >= 0):
-            raise ValueError(f"radius must be a finite distance >= 0 m, got {radius!r}.")
-        lo = np.floor((c - radius - self.low) / self.resolution).astype(np.int64)
-        hi = np.floor((c + radius - self.low) / self.resolution).astype(np.int64) + 1
-        lo = np.clip(lo, 0, self.shape)
-        hi = np.clip(hi, 0, self.shape)
+        c, lo, hi = self._index_box(center, radius)
+        layers = self._layers
         return _occupied_points(
-            self._layers.occupied,
-            self._layers.column_cells,
+            layers.occupied, layers.column_cells, self.low, self.resolution, lo, hi, c, radius
+        )
+
+    def occupied_columns(self, center, radius: float, altitude: float) -> np.ndarray:
+        """(M, 3) float64 points [m], one per (X, Y) column holding an occupied cell whose
+        centre lies within ``radius`` [m] of ``center`` (3,) [m]: the column's centre at
+        ``altitude`` [m], in index order. The MPC's obstacles with
+        ``obstacle_shape="column"``: an occupied voxel blocks its whole column, and the
+        solver measures distances to it horizontally."""
+        c, lo, hi = self._index_box(center, radius)
+        layers = self._layers
+        return _occupied_columns(
+            layers.occupied,
+            layers.column_cells,
             self.low,
             self.resolution,
             lo,
             hi,
             c,
-            float(radius),
+            radius,
+            float(altitude),
         )
+
+    def _index_box(self, center, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``center`` checked as (3,) float64, and the index box [lo, hi) (3,) int64 of the
+        cells within ``radius`` of it along each axis, clipped to the grid."""
+        c = _vector3(center, "center")
+        radius = float(radius)
+        if not (math.isfinite(radius) and radius >= 0):
+            raise ValueError(f"radius must be a finite distance >= 0 m, got {radius!r}.")
+        lo = np.empty(3, dtype=np.int64)
+        hi = np.empty(3, dtype=np.int64)
+        # Python floats and math.floor: the same IEEE arithmetic as the array form, without
+        # its per-call overhead (this runs every decision).
+        for axis, (value, low, size) in enumerate(
+            zip(c.tolist(), self.low.tolist(), self.shape, strict=True)
+        ):
+            lo[axis] = min(max(math.floor((value - radius - low) / self.resolution), 0), size)
+            hi[axis] = min(max(math.floor((value + radius - low) / self.resolution) + 1, 0), size)
+        return c, lo, hi
 
     def nearest_free(self, idx, max_radius: int | None = None) -> np.ndarray | None:
         """The nearest free cell to idx, for a vehicle or goal cell that is inflated.
