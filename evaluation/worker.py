@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from evaluation.conditions import get_condition
 from evaluation.plan import SNAPSHOT_EVERY, EpisodeJob
@@ -53,9 +54,14 @@ class JobResult:
 
 def initialize_worker() -> None:
     """Run once in each worker process: one thread per library, because the workers
-    already use every core and oversubscribed BLAS/torch threads only slow each other."""
+    already use every core and oversubscribed BLAS/torch threads only slow each other.
+
+    The variables reach the libraries loaded from here on; numpy's OpenBLAS is already
+    loaded (this module imports numpy, and a spawned worker imports this module before it
+    runs this), so it is set to one thread directly, for the worker's lifetime."""
     for name in _THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
+    ThreadpoolController().limit(limits=1)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
 
