@@ -338,6 +338,17 @@ def within_reach(
     return mask
 
 
+@njit(cache=True)
+def all_finite(values) -> bool:
+    """Whether every entry of the 1D float64 array ``values`` is finite (the solver's
+    argument and result checks: ``np.isfinite(a).all()`` costs a few microseconds of
+    ufunc set-up a call, and a solve makes seven)."""
+    for value in values:  # noqa: SIM110 (numba compiles a loop, not all() of a generator)
+        if not math.isfinite(value):
+            return False
+    return True
+
+
 def compile_kernels() -> None:
     """Compile (or load from numba's cache) every kernel, so that a planner's first solve
     is timed like the others."""
@@ -357,3 +368,4 @@ def compile_kernels() -> None:
     predict(u, free, gains, np.zeros(3), states)
     max_violation(u, states, np.ones(3))
     limit_norms(u, 1.0)
+    all_finite(np.zeros(1))

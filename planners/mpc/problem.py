@@ -808,7 +808,7 @@ class MpcSolver:
         if disturbance is None:
             return None
         d = _as_vector(disturbance, "disturbance", 3)
-        if not np.isfinite(d).all():
+        if not mpc_kernels.all_finite(d.reshape(-1)):
             raise ValueError(
                 f"disturbance={d.tolist()} is not finite: expected a (3,) world-frame "
                 "acceleration [m/s^2] (or None for none)."
@@ -852,7 +852,7 @@ class MpcSolver:
                 "pass np.empty((0, 3)) for none."
             )
         for name, array in (("x0", x0_arr), ("reference", ref), ("obstacles", obs)):
-            if not np.isfinite(array).all():
+            if not mpc_kernels.all_finite(array.reshape(-1)):
                 raise ValueError(
                     f"{name} contains non-finite values: expected finite floats; filter "
                     "out missing lidar returns and check the state estimate."
@@ -972,7 +972,7 @@ class MpcSolver:
             solved = np.asarray(getattr(result, "x", np.nan), dtype=np.float64)
         except (TypeError, ValueError):
             solved = np.full(1, np.nan)
-        if solved.size != horizon * INPUT_DIM or not np.isfinite(solved).all():
+        if solved.size != horizon * INPUT_DIM or not mpc_kernels.all_finite(solved.reshape(-1)):
             return f"non-finite or malformed result ({message})", iterations
         # SLSQP satisfies |u| <= u_max to its tolerance; the controller gets it exactly.
         inputs, limited = self._limit_jerk((solved.ravel() * self._scale).reshape(-1, INPUT_DIM))
@@ -983,7 +983,7 @@ class MpcSolver:
             cost = reported
         else:
             cost = problem.cost(inputs.ravel())
-        if not (math.isfinite(cost) and np.isfinite(states).all()):
+        if not (math.isfinite(cost) and mpc_kernels.all_finite(states.reshape(-1))):
             return f"non-finite cost or states ({message})", iterations
         violation = problem.max_violation(inputs, states)
         if violation > prm.constraint_tolerance:
@@ -1015,7 +1015,7 @@ class MpcSolver:
                 f"warm_start has shape {guess.shape}: expected {expected} jerk inputs "
                 "[m/s^3]; use solver.shifted(previous) or None."
             )
-        if not np.isfinite(guess).all():
+        if not mpc_kernels.all_finite(guess.reshape(-1)):
             logger.warning("warm_start contains non-finite values; starting from zero jerk")
             return None
         return guess
