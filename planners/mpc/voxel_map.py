@@ -458,9 +458,12 @@ def _nearest_free(observed, inflated, i0, j0, k0, radius):
 
 
 @njit(cache=True)
-def _occupied_points(observed, column_cells, low, res, lo, hi, center, radius):
+def _occupied_points(observed, column_cells, low, res, lo, hi, center, radius, altitude):
     """Centres [m] of observed cells in the index box [lo, hi) within radius of center
-    (columns without an occupied cell, per ``column_cells``, are skipped unread)."""
+    (columns without an occupied cell, per ``column_cells``, are skipped unread); with a
+    finite ``altitude`` [m], one point per such column instead, its centre at that
+    altitude, in (i, j) order."""
+    per_column = math.isfinite(altitude)
     r2 = radius * radius
     count = 0
     for pass_ in range(2):  # count, then fill
@@ -485,42 +488,10 @@ def _occupied_points(observed, column_cells, low, res, lo, hi, center, radius):
                         if pass_ == 1:
                             out[count, 0] = x
                             out[count, 1] = y
-                            out[count, 2] = z
+                            out[count, 2] = altitude if per_column else z
                         count += 1
-    return out
-
-
-@njit(cache=True)
-def _occupied_columns(observed, column_cells, low, res, lo, hi, center, radius, altitude):
-    """One point per column of the index box [lo, hi) holding an observed cell within
-    radius of center: the column's centre [m] at ``altitude`` [m], in (i, j) order."""
-    r2 = radius * radius
-    count = 0
-    for pass_ in range(2):  # count, then fill
-        if pass_ == 1:
-            out = np.empty((count, 3), np.float64)
-            count = 0
-        for i in range(lo[0], hi[0]):
-            x = low[0] + (i + 0.5) * res
-            dx2 = (x - center[0]) ** 2
-            if dx2 > r2:
-                continue
-            for j in range(lo[1], hi[1]):
-                y = low[1] + (j + 0.5) * res
-                dxy2 = dx2 + (y - center[1]) ** 2
-                if dxy2 > r2 or column_cells[i, j] == 0:
-                    continue
-                for k in range(lo[2], hi[2]):
-                    if not observed[i, j, k]:
-                        continue
-                    z = low[2] + (k + 0.5) * res
-                    if dxy2 + (z - center[2]) ** 2 <= r2:
-                        if pass_ == 1:
-                            out[count, 0] = x
-                            out[count, 1] = y
-                            out[count, 2] = altitude
-                        count += 1
-                        break
+                        if per_column:
+                            break
     return out
 
 
@@ -930,11 +901,7 @@ class VoxelMap:
         """(M, 3) float64 world centres [m] of occupied (not inflated) cells whose centre
         lies within ``radius`` [m] of ``center`` (3,) [m], in index order: the obstacle
         points for the MPC's collision cost (one point per voxel)."""
-        c, lo, hi = self._index_box(center, radius)
-        layers = self._layers
-        return _occupied_points(
-            layers.occupied, layers.column_cells, self.low, self.resolution, lo, hi, c, radius
-        )
+        return self._in_reach(center, radius, math.nan)
 
     def occupied_columns(self, center, radius: float, altitude: float) -> np.ndarray:
         """(M, 3) float64 points [m], one per (X, Y) column holding an occupied cell whose
@@ -942,19 +909,19 @@ class VoxelMap:
         ``altitude`` [m], in index order. The MPC's obstacles with
         ``obstacle_shape="column"``: an occupied voxel blocks its whole column, and the
         solver measures distances to it horizontally."""
+        altitude = float(altitude)
+        if not math.isfinite(altitude):
+            raise ValueError(f"altitude must be a finite height [m], got {altitude!r}.")
+        return self._in_reach(center, radius, altitude)
+
+    def _in_reach(self, center, radius: float, altitude: float) -> np.ndarray:
+        """:func:`_occupied_points` on the index box of ``center`` and ``radius``."""
         c, lo, hi = self._index_box(center, radius)
         layers = self._layers
-        return _occupied_columns(
-            layers.occupied,
-            layers.column_cells,
-            self.low,
-            self.resolution,
-            lo,
-            hi,
-            c,
-            radius,
-            float(altitude),
-        )
+        return _occupied_points(
+            layers.occupied, layers.column_cells, self.low, self.resolution, lo, hi, c,
+            float(radius), altitude,
+        )  # fmt: skip
 
     def _index_box(self, center, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``center`` checked as (3,) float64, and the index box [lo, hi) (3,) int64 of the
