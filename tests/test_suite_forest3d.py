@@ -90,7 +90,8 @@ def test_a_tiny_3d_cell_runs_end_to_end_and_resume_flies_only_what_is_missing(
     for row in rows:
         assert row["clutter"] == "0.9" and row["density"] == "0.06"
         assert float(row["d_star"]) >= float(row["straight_distance"]) > 0
-        assert row["narrowest_gap"] == "nan"  # undefined in 3D
+        # The 3D narrowest gap: at least the vehicle's diameter, at most the ceiling.
+        assert 2 * 0.2 <= float(row["narrowest_gap"]) <= 5.0
     summary = json.loads((tmp_path / "summary.json").read_text())
     cell = summary["cells"]["forest3d_d0.06_c0.9_v2"]
     k = cell["oracle"]["successes"]

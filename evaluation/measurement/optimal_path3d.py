@@ -39,8 +39,10 @@ search (step 1 is a sufficient test): then ``d_star`` is that of the best route 
 holds, or ``inf`` if it holds none.
 
 Figures of the path (:class:`OptimalPath3D`): ``straight``, ``tortuosity``,
-``min_clearance`` (the least exact clearance along the path) and a 3D AvoidBench
-``traversability`` (:func:`traversability3d`).
+``min_clearance`` (the least exact clearance along the path), ``narrowest_gap`` (the
+shortest free chord between two facing surfaces through the path,
+:mod:`evaluation.measurement.gap3d`) and a 3D AvoidBench ``traversability``
+(:func:`traversability3d`).
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from evaluation.measurement.gap3d import narrowest_gap3d
 from evaluation.measurement.optimal_path import check_point_layout
 from uav_nav_gym.geometry3d import Scene, cast, clearance
 from uav_nav_gym.world3d import VoxelGrid, free_voxels
@@ -88,6 +91,10 @@ class OptimalPath3D:
             path).
         min_clearance: the least exact distance from the path to any surface [m] (>=
             ``r - tolerance``); NaN without a path.
+        narrowest_gap: the narrowest gap the path flies through [m], between true
+            surfaces, the vehicle's radius not subtracted (as the 2D figure):
+            :func:`evaluation.measurement.gap3d.narrowest_gap3d`; NaN without a path or
+            when the start is inside the goal region.
         traversability: :func:`traversability3d` of the flight volume [m].
         waypoints: (K, 3) float64 world frame [m], from the start to the goal's centre
             (the last leg's part inside the goal region is not counted in ``d_star``);
@@ -99,6 +106,7 @@ class OptimalPath3D:
     straight: float
     tortuosity: float
     min_clearance: float
+    narrowest_gap: float
     traversability: float
     waypoints: np.ndarray
     expanded: int
@@ -530,9 +538,11 @@ def optimal_path3d(
             raise ValueError(f"{name}={value!r} is invalid: expected a finite value {bound} m.")
     trav = traversability3d(scene, box)
     straight = max(float(np.linalg.norm(g - s)) - goal_radius, 0.0)
-    none = OptimalPath3D(math.inf, straight, math.inf, math.nan, trav, np.zeros((0, 3)), 0)
+    none = OptimalPath3D(
+        math.inf, straight, math.inf, math.nan, math.nan, trav, np.zeros((0, 3)), 0
+    )
     if straight == 0.0:
-        return OptimalPath3D(0.0, 0.0, 1.0, math.nan, trav, s[None].copy(), 0)
+        return OptimalPath3D(0.0, 0.0, 1.0, math.nan, math.nan, trav, s[None].copy(), 0)
     sight = _Sight(scene, box, float(inflated_radius), float(tolerance))
     if min(sight.least(s, s), sight.least(g, g)) < inflated_radius:
         return none
@@ -543,7 +553,7 @@ def optimal_path3d(
     parent, expanded, found = _lazy_theta(nodes, shapes)
     if not found:
         return OptimalPath3D(
-            math.inf, straight, math.inf, math.nan, trav, np.zeros((0, 3)), expanded
+            math.inf, straight, math.inf, math.nan, math.nan, trav, np.zeros((0, 3)), expanded
         )
     chain = [g_node]
     while chain[-1] != s_node:
@@ -556,11 +566,13 @@ def optimal_path3d(
     path = _shorten(points, sight)
     length = _length(path) - goal_radius
     least = min(sight.least(a, b) for a, b in itertools.pairwise(path))
+    gap = narrowest_gap3d(scene, np.array(path), box, g, goal_radius)
     return OptimalPath3D(
         d_star=length,
         straight=straight,
         tortuosity=length / straight,
         min_clearance=least,
+        narrowest_gap=gap.width,
         traversability=trav,
         waypoints=np.array(path),
         expanded=int(expanded),

@@ -6,9 +6,10 @@ and the forest's difficulty figures (:mod:`evaluation.measurement.optimal_path`,
 against them (:mod:`evaluation.measurement.scores`). Nothing here is ever shown to a
 pilot.
 
-In the 3D world ``narrowest_gap`` is NaN (undefined: the 3D path has no gap between two
-trunks; its least clearance is ``OptimalPath3D.min_clearance``) and ``traversability`` is
-the 3D AvoidBench figure (:func:`~evaluation.measurement.optimal_path3d.traversability3d`).
+In the 3D world ``narrowest_gap`` is the shortest free chord between two facing true
+surfaces through the 3D optimal path [m] (:mod:`evaluation.measurement.gap3d`; on
+trunk-only worlds the 2D figure) and ``traversability`` is the 3D AvoidBench figure
+(:func:`~evaluation.measurement.optimal_path3d.traversability3d`).
 The 3D optimal path costs seconds per forest and every pilot flies the same forest, so it
 is memoised per process on the forest's content (:func:`_optimal_path3d`).
 """
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import math
 from typing import Any
 
 import numpy as np
@@ -76,7 +76,7 @@ def task_measures3d(
         "d_star": float(path.d_star),
         "straight_distance": float(path.straight),
         "tortuosity": float(path.tortuosity),
-        "narrowest_gap": math.nan,
+        "narrowest_gap": float(path.narrowest_gap),
         "traversability": float(path.traversability),
     }
     return figures | _scores(figures["d_star"], record, target_speed)
