@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import uav_nav_gym  # noqa: F401  (registers the envs)
-from evaluation.measurement.oracle3d import OraclePilot3D
-from evaluation.measurement.shape_voxels import touched_voxels
+from evaluation.measurement.oracle3d import OraclePilot3D, first_returns
+from evaluation.measurement.shape_voxels import touched_voxels, voxel_centres
 from uav_nav_gym.config import preset
-from uav_nav_gym.geometry3d import make_scene
+from uav_nav_gym.geometry3d import clearance, make_scene
 
 # Lattice intervals per voxel edge of the brute force ((S + 1)^3 points, corners included).
 SAMPLES = 10
@@ -140,21 +140,56 @@ def test_oracle3d_maps_the_touched_voxels_and_reaches_the_goal():
     grid = policy._map
     expected = touched_voxels(scene, grid.low, grid.shape, grid.resolution)
     np.testing.assert_array_equal(np.asarray(grid.observed), expected)
-    for _ in range(599):
+    centres = voxel_centres(expected, grid.low, grid.resolution)
+    for step in range(599):
         if terminated or truncated:
             break
+        position = np.asarray(obs["position"], dtype=np.float64)
         obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        if step % 50 == 0:
+            # The map stays the whole truth; the cost reads the true voxels near the
+            # vehicle that an ideal lidar there fills (checked by brute force below).
+            np.testing.assert_array_equal(np.asarray(grid.observed), expected)
+            near = centres[np.linalg.norm(centres - position, axis=1) <= 2.5]
+            wanted = first_returns(scene, position, near, expected, grid.low, grid.resolution)
+            got = policy.diagnostics["occupied"]
+            assert len(got) > 0
+            assert sorted(map(tuple, got)) == sorted(map(tuple, wanted))
     assert info["is_success"], info
 
 
-def test_oracle3d_needs_the_forest_and_3d_planning():
-    env, _, options = _hand_built_env()
-    policy = OraclePilot3D(env.unwrapped.vehicle_spec)
-    obs, _ = env.reset(seed=0, options=options)
-    policy.reset(0)
-    with pytest.raises(RuntimeError, match="set_forest3d"):
-        policy.act(obs)
-    with pytest.raises(ValueError, match="planning"):
-        OraclePilot3D(env.unwrapped.vehicle_spec, planning="columns")
-    with pytest.raises(ValueError, match="Scene"):
-        policy.set_forest3d(np.zeros((2, 7)), np.zeros(3), np.zeros(3))
+def test_first_returns_are_the_voxels_of_each_beams_first_surface_point():
+    # Brute force: march each beam on the exact clearance in 1 mm steps to its first point
+    # inside a shape (or under the terrain) and take that point's voxel.
+    rng = np.random.default_rng(11)
+    capsules = np.array(
+        [[1.0, -1.0, 0.0, 1.2, 1.0, 2.5, 0.3], [-1.0, 0.5, 0.5, 0.5, 1.5, 1.8, 0.1]]
+    )
+    spheres = np.array([[0.2, -1.2, 1.6, 0.6]])
+    heights = rng.uniform(0.0, 0.4, size=(6, 6))
+    scene = make_scene(capsules, spheres, heights, origin=(-2.5, -2.5), cell=1.0)
+    low, h, shape = np.array([-2.5, -2.5, 0.0]), 0.1, (50, 50, 30)
+    occupied = touched_voxels(scene, low, shape, h)
+    centres = voxel_centres(occupied, low, h)
+    eye = np.array([-0.8, -0.3, 1.3])
+    near = centres[np.linalg.norm(centres - eye, axis=1) <= 2.5]
+    beams = near[rng.choice(len(near), 400, replace=False)]
+    got = {tuple(np.round(p, 6)) for p in first_returns(scene, eye, beams, occupied, low, h)}
+    expected, graze = set(), 0
+    for centre in beams:
+        reach = np.linalg.norm(centre - eye) + math.sqrt(3.0) * h / 2
+        u = (centre - eye) / np.linalg.norm(centre - eye)
+        steps = np.arange(0.0, reach, 1e-3)
+        inside = [clearance(eye + t * u, 1.0, scene) <= 0 for t in steps]
+        if not any(inside):
+            continue  # the beam meets no surface before the voxel's far side
+        t = steps[inside.index(True)]  # the surface lies in [t - 1 mm, t]
+        cell = np.floor((eye + t * u - low) / h).astype(int)
+        before = np.floor((eye + (t - 1e-3) * u - low) / h).astype(int)
+        if (cell != before).any() or not occupied[tuple(cell)] or abs(reach - t) < 2e-3:
+            graze += 1  # a voxel face within the bracket, or a hit at the beam's end
+            continue
+        expected.add(tuple(np.round(low + (cell + 0.5) * h, 6)))
+    assert len(expected) > 100 and graze < 20
+    assert expected <= got
+    assert len(got - expected) <= graze

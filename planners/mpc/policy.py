@@ -463,7 +463,7 @@ class MpcPolicy:
         map_time = time.perf_counter()
         replanned = self._update_path(position, goal)
         plan_time = time.perf_counter()
-        obstacles = voxels.occupied_points(position, self.planner.obstacle_radius)
+        obstacles = self._cost_points(position)
         if self.parameters.obstacle_shape == "column":
             obstacles = _as_columns(obstacles, position, voxels.resolution)
         free_distance, speed = self._safe_speed(position, velocity, disturbance, obstacles)
@@ -585,6 +585,15 @@ class MpcPolicy:
         rotation = rotation_from_quaternion(obs["attitude"])
         hits = np.asarray(obs["hits"]) > 0.5
         return np.asarray(obs["points"], dtype=np.float64)[hits] @ rotation.T + position
+
+    def _cost_points(self, position: np.ndarray) -> np.ndarray:
+        """(M, 3) world-frame centres [m] of the occupied voxels within ``obstacle_radius``
+        of ``position``: the obstacle points of this step's collision cost and safe speed.
+
+        The hook for a map filled from elsewhere (the privileged 3D oracle keeps the ones
+        in sight of the vehicle, ``evaluation.measurement.oracle3d``)."""
+        assert self._map is not None
+        return self._map.occupied_points(position, self.planner.obstacle_radius)
 
     def _new_map(self, position: np.ndarray, goal: np.ndarray) -> VoxelMap:
         """The episode's grid: the flight volume horizontally, the altitudes from the start
