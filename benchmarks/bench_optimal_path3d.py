@@ -5,8 +5,11 @@ taller than the ceiling; start and goal at one altitude) have a true shortest pa
 plane, which the exact tangent graph of :mod:`evaluation.measurement.optimal_path` gives:
 there :func:`evaluation.measurement.optimal_path3d.optimal_path3d` (Lazy Theta* on 0.1 m
 voxels, line of sight on the true shapes, then shortening) is compared with it forest by
-forest. Then the default 3D forests: d*, tortuosity, the least clearance, the voxels
-expanded and the time.
+forest, and so is the 3D narrowest gap (:mod:`evaluation.measurement.gap3d`) with the
+exact 2D one (``min(2D gap, ceiling)``; on tuning seeds 1000-1019, ``--seeds
+1000-1019``: equal within 1e-13 m on 19, and 0.066 m wider on 1017, where the 3D path
+takes another route, 0.15% longer). Then the default 3D forests: d*,
+tortuosity, the least clearance, the voxels expanded and the time.
 
 Figures (``python benchmarks/bench_optimal_path3d.py``, seeds 3,000,000-3,000,019, used
 for nothing else before; 2 cores shared with two other jobs): on the 20 trunk-only
@@ -66,30 +69,41 @@ def main(argv: list[str] | None = None) -> int:
     config = trunk_only_config()
     r = config.vehicle_radius + config.route_margin
     print(f"trunk-only forests, inflated radius {r} m, goal radius {args.goal_radius} m")
-    print(f"{'seed':>9} {'exact 2D':>10} {'3D':>10} {'excess %':>9} {'time s':>7}")
+    print(
+        f"{'seed':>9} {'exact 2D':>10} {'3D':>10} {'excess %':>9} {'time s':>7} "
+        f"{'gap 2D':>8} {'gap 3D':>8}"
+    )
     excess = []
     times = []
+    gap_errors = []
     for seed in _seeds(args.seeds):
         forest = generate_forest3d(config, np.random.default_rng(seed))
         t = forest.trunks
         trees = np.c_[t[:, 0], t[:, 1], t[:, 6], t[:, 5]]
-        exact = optimal_path(
+        plane = optimal_path(
             trees, forest.start, forest.goal, goal_radius=args.goal_radius, vehicle_radius=r,
             y_bounds=(forest.bounds[0, 1], forest.bounds[1, 1]),
-        ).d_star  # fmt: skip
+        )  # fmt: skip
         started = time.process_time()
-        found = optimal_path3d(
+        space = optimal_path3d(
             forest.scene, forest.start, forest.goal, forest.bounds,
             goal_radius=args.goal_radius, inflated_radius=r,
-        ).d_star  # fmt: skip
+        )  # fmt: skip
         times.append(time.process_time() - started)
+        exact, found = plane.d_star, space.d_star
         excess.append((found / exact - 1.0) * 100.0)
-        print(f"{seed:>9} {exact:>10.4f} {found:>10.4f} {excess[-1]:>+9.4f} {times[-1]:>7.2f}")
+        gap = min(plane.narrowest_gap, float(forest.bounds[1, 2]))
+        gap_errors.append(abs(space.narrowest_gap - gap))
+        print(
+            f"{seed:>9} {exact:>10.4f} {found:>10.4f} {excess[-1]:>+9.4f} {times[-1]:>7.2f} "
+            f"{gap:>8.4f} {space.narrowest_gap:>8.4f}"
+        )
     e = np.array(excess)
     print(
         f"excess over the exact d*: min {e.min():+.4f}%, median {np.median(e):+.4f}%, max "
         f"{e.max():+.4f}% over {len(e)} forests (target: within 0.5%); time median "
-        f"{np.median(times):.2f} s (CPU)"
+        f"{np.median(times):.2f} s (CPU); narrowest gap: largest difference from the exact "
+        f"2D one {max(gap_errors):.2e} m"
     )
 
     if args.forests3d > 0:

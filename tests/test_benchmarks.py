@@ -159,4 +159,5 @@ def test_bench_optimal_path3d_compares_with_the_exact_2d_d_star(capsys) -> None:
     row = out.splitlines()[2].split()
     exact, found = float(row[1]), float(row[2])
     assert exact - 1e-6 <= found <= exact * 1.005
+    assert float(row[6]) == pytest.approx(float(row[5]), abs=1e-4)  # the narrowest gaps
     assert "target: within 0.5%" in out.splitlines()[-1]

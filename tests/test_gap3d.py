@@ -164,7 +164,7 @@ def _trunks_only(seed: int):
 
 @pytest.mark.parametrize("seed", [5, 6])
 def test_on_trunk_only_forests_it_is_the_exact_2d_narrowest_gap(seed) -> None:
-    # benchmarks/bench_optimal_path3d.py compares 20 more.
+    # benchmarks/bench_optimal_path3d.py --seeds 1000-1019 compares 20 more.
     config, forest = _trunks_only(seed)
     r = config.vehicle_radius + config.route_margin
     t = forest.trunks

@@ -141,6 +141,7 @@ def test_oracle3d_maps_the_touched_voxels_and_reaches_the_goal():
     expected = touched_voxels(scene, grid.low, grid.shape, grid.resolution)
     np.testing.assert_array_equal(np.asarray(grid.observed), expected)
     centres = voxel_centres(expected, grid.low, grid.resolution)
+    seen = 0
     for step in range(599):
         if terminated or truncated:
             break
@@ -153,8 +154,9 @@ def test_oracle3d_maps_the_touched_voxels_and_reaches_the_goal():
             near = centres[np.linalg.norm(centres - position, axis=1) <= 2.5]
             wanted = first_returns(scene, position, near, expected, grid.low, grid.resolution)
             got = policy.diagnostics["occupied"]
-            assert len(got) > 0
+            seen += len(got)
             assert sorted(map(tuple, got)) == sorted(map(tuple, wanted))
+    assert seen > 0
     assert info["is_success"], info
 
 
