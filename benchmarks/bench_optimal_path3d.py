@@ -7,8 +7,9 @@ there :func:`evaluation.measurement.optimal_path3d.optimal_path3d` (Lazy Theta* 
 voxels, line of sight on the true shapes, then shortening) is compared with it forest by
 forest, and so is the 3D narrowest gap (:mod:`evaluation.measurement.gap3d`) with the
 exact 2D one (``min(2D gap, ceiling)``; on tuning seeds 1000-1019, ``--seeds
-1000-1019``: equal within 1e-13 m on 19, and 0.066 m wider on 1017, where the 3D path
-takes another route, 0.15% longer). Then the default 3D forests: d*,
+1000-1019``: equal within 1e-13 m on 17; on 1012, 1016 and 1017 the 3D path takes
+another route, 0.04-0.15% longer, and the gaps differ by -0.069, +0.855 and +0.066 m;
+along the exact 2D path all 20 agree within 1e-13 m). Then the default 3D forests: d*,
 tortuosity, the least clearance, the voxels expanded and the time.
 
 Figures (``python benchmarks/bench_optimal_path3d.py``, seeds 3,000,000-3,000,019, used
