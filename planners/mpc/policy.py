@@ -467,10 +467,7 @@ class MpcPolicy:
         map_time = time.perf_counter()
         replanned = self._update_path(position, goal)
         plan_time = time.perf_counter()
-        if self.parameters.obstacle_shape == "column":
-            obstacles = voxels.occupied_columns(position, self.planner.obstacle_radius, position[2])
-        else:
-            obstacles = voxels.occupied_points(position, self.planner.obstacle_radius)
+        obstacles = self._cost_points(position)
         free_distance, speed = self._safe_speed(position, velocity, disturbance, obstacles)
         reference = self._local_reference(position, goal, speed)
         x0 = np.zeros(9)
@@ -589,6 +586,21 @@ class MpcPolicy:
         rotation = rotation_from_quaternion(obs["attitude"])
         hits = np.asarray(obs["hits"]) > 0.5
         return np.asarray(obs["points"], dtype=np.float64)[hits] @ rotation.T + position
+
+    def _cost_points(self, position: np.ndarray) -> np.ndarray:
+        """(M, 3) world-frame points [m]: the obstacles of this step's collision cost and
+        safe speed. The centres of the occupied voxels within ``obstacle_radius`` of
+        ``position``; with ``obstacle_shape="column"`` one point per column holding such a
+        voxel, at the vehicle's altitude (an occupied voxel blocks its whole column, and
+        the solver measures distances to it horizontally).
+
+        The hook for a map filled from elsewhere (the privileged 3D oracle keeps the ones
+        in sight of the vehicle, ``evaluation.measurement.oracle3d``)."""
+        assert self._map is not None
+        radius = self.planner.obstacle_radius
+        if self.parameters.obstacle_shape == "column":
+            return self._map.occupied_columns(position, radius, position[2])
+        return self._map.occupied_points(position, radius)
 
     def _new_map(self, position: np.ndarray, goal: np.ndarray) -> VoxelMap:
         """The episode's grid: the flight volume horizontally, the altitudes from the start
