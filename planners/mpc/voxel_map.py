@@ -210,20 +210,6 @@ def _set_occupied(i, j, k, now, layers, geometry):
 
 
 @njit(cache=True)
-def _update(i, j, k, delta, layers, geometry, model):
-    """Add ``delta`` to the cell's clamped log-odds; 1 if it became occupied, -1 if it
-    stopped being occupied, 0 otherwise."""
-    value = layers.log_odds[i, j, k] + delta
-    value = min(max(value, model.lower), model.upper)
-    layers.log_odds[i, j, k] = value
-    now = value >= model.occupied
-    if now == layers.occupied[i, j, k]:
-        return 0
-    _set_occupied(i, j, k, now, layers, geometry)
-    return 1 if now else -1
-
-
-@njit(cache=True)
 def _cell_of(x, y, z, geometry, shape):
     """Cell index of a world point, or (-1, -1, -1) outside the grid or not finite."""
     if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
@@ -278,24 +264,41 @@ def _integrate(origin, points, hits, trusted, layers, geometry, model):
     against ``benchmarks/_reference_voxel_map.py``)."""
     layers.counts[1] += 1
     scan = np.int32(layers.counts[1])
-    shape = layers.occupied.shape
-    occupied_cells = 0
-    for n in range(points.shape[0]):  # the hits, before any carving
-        if not hits[n]:
-            continue
-        i, j, k = _cell_of(points[n, 0], points[n, 1], points[n, 2], geometry, shape)
-        if i < 0 or layers.stamp[i, j, k] == scan:
-            continue
-        layers.stamp[i, j, k] = scan
-        if _update(i, j, k, model.hit, layers, geometry, model) > 0:
-            occupied_cells += 1
     nx, ny, nz = layers.occupied.shape
     stamp = layers.stamp.reshape(-1)
     log_odds = layers.log_odds.reshape(-1)
     occupied = layers.occupied.reshape(-1)
     miss, lower, threshold = model.miss, model.lower, model.occupied
-    free_range = model.free_range
+    hit, upper = model.hit, model.upper
+    low0, low1, low2 = geometry.low[0], geometry.low[1], geometry.low[2]
     inv = geometry.inv_res
+    occupied_cells = 0
+    # The hits, before any carving: the cell lookup and the clamped update written out,
+    # as the walk below is (a call per return that takes the layers costs more than the
+    # update itself).
+    for n in range(points.shape[0]):
+        if not hits[n]:
+            continue
+        x, y, z = points[n, 0], points[n, 1], points[n, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        i = math.floor((x - low0) * inv)
+        j = math.floor((y - low1) * inv)
+        k = math.floor((z - low2) * inv)
+        if i < 0 or j < 0 or k < 0 or i >= nx or j >= ny or k >= nz:
+            continue
+        at = (i * ny + j) * nz + k
+        if stamp[at] == scan:
+            continue
+        stamp[at] = scan
+        value = min(max(log_odds[at] + hit, lower), upper)
+        log_odds[at] = value
+        now = value >= threshold
+        if now != occupied[at]:
+            _set_occupied(i, j, k, now, layers, geometry)
+            if now:
+                occupied_cells += 1
+    free_range = model.free_range
     o0, o1, o2 = origin[0], origin[1], origin[2]
     ax = (o0 - geometry.low[0]) * inv
     ay = (o1 - geometry.low[1]) * inv
@@ -345,7 +348,7 @@ def _integrate(origin, points, hits, trusted, layers, geometry, model):
                 break
             if stamp[at] != scan:
                 stamp[at] = scan
-                # _update inlined for the miss: this is the kernel's inner loop.
+                # The miss, written out: this is the kernel's inner loop.
                 value = max(log_odds[at] + miss, lower)
                 log_odds[at] = value
                 if occupied[at] and value < threshold:
