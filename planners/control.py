@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.base import Observation
+from planners.vectors import norm
 from uav_nav_gym.actions import AttitudeCommand, command_to_action
 from uav_nav_gym.dynamics import rotation_from_quaternion, wrap_angle, yaw_from_quaternion
 from uav_nav_gym.spec import VehicleSpec
@@ -83,10 +84,10 @@ class AttitudeThrustController:
         feedback = self.gains.position * (reference.position - position) + self.gains.velocity * (
             reference.velocity - velocity
         )
-        norm = float(np.linalg.norm(feedback))
+        size = float(np.linalg.norm(feedback))
         limit = self.gains.max_feedback_acceleration
-        if norm > limit:
-            feedback *= limit / norm
+        if size > limit:
+            feedback *= limit / size
         return np.asarray(reference.acceleration, dtype=np.float64) + feedback
 
     def command_for_acceleration(
@@ -106,7 +107,7 @@ class AttitudeThrustController:
         velocity = np.asarray(obs["velocity"], dtype=np.float64)
         rotation = rotation_from_quaternion(obs["attitude"])
         body_velocity = rotation.T @ velocity
-        drag = rotation @ (self._drag * body_velocity) * float(np.linalg.norm(velocity))
+        drag = rotation @ (self._drag * body_velocity) * norm(velocity)
         # From here on Python floats, with the array form's operations in its order (the
         # same command, bit for bit, at a fraction of the cost: this runs every step).
         wanted = np.asarray(acceleration, dtype=np.float64)

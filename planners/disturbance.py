@@ -65,6 +65,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from planners.base import Observation
+from planners.vectors import norm
 from uav_nav_gym.actions import action_to_command
 from uav_nav_gym.dynamics import rotation_from_quaternion
 from uav_nav_gym.spec import VehicleSpec
@@ -149,9 +150,7 @@ class DisturbanceObserver:
         velocity = np.asarray(obs["velocity"], dtype=np.float64)
         rotation = rotation_from_quaternion(obs["attitude"])
         z_body = rotation[:, 2].copy()
-        drag = (
-            rotation @ (self.spec.drag * (rotation.T @ velocity)) * float(np.linalg.norm(velocity))
-        )
+        drag = rotation @ (self.spec.drag * (rotation.T @ velocity)) * norm(velocity)
         if self._velocity is not None and self._action is not None:
             self._fold(velocity, z_body, drag)
         self._velocity, self._z_body, self._drag = velocity, z_body, drag

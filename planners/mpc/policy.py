@@ -117,6 +117,7 @@ from planners.mpc.planning3d import (
 from planners.mpc.problem import ACCELERATION, MpcParameters, MpcSolution, MpcSolver
 from planners.mpc.voxel_map import OccupancyParameters, VoxelMap
 from planners.stopping import StoppingModel
+from planners.vectors import norm
 from uav_nav_gym.actions import command_to_action
 from uav_nav_gym.dynamics import rotation_from_quaternion, yaw_from_quaternion
 from uav_nav_gym.spec import VehicleSpec
@@ -530,7 +531,7 @@ class MpcPolicy:
         if disturbance is None or gain <= 0:
             return self.solver
         base = self.parameters
-        wanted = gain * float(np.linalg.norm(disturbance))
+        wanted = gain * norm(disturbance)
         if wanted <= base.max_jerk:
             return self.solver
         factor = min(8, 2 ** math.ceil(math.log2(wanted / base.max_jerk)))
@@ -764,7 +765,7 @@ class MpcPolicy:
         if not self.safe_speed or not lidar_map or self._path is None or self._map is None:
             return math.inf, speed
         push = 0.0 if disturbance is None else float(np.hypot(disturbance[0], disturbance[1]))
-        fastest = max(speed, float(np.linalg.norm(velocity)))
+        fastest = max(speed, norm(velocity))
         reach = self.stopping.distance(fastest) + self._map.resolution + self.spec.radius
         along_path = self._free_along(*self._path_ahead(position, reach))
         along_ray = min(
@@ -806,10 +807,10 @@ class MpcPolicy:
                 position, velocity, obstacles, reach + self.planner.stop_margin
             )
         planar = np.asarray(velocity[:2], dtype=np.float64)
-        norm = float(np.linalg.norm(planar))
-        if norm < 0.1 or len(obstacles) == 0 or self._map is None:
+        planar_speed = norm(planar)
+        if planar_speed < 0.1 or len(obstacles) == 0 or self._map is None:
             return math.inf
-        heading = planar / norm
+        heading = planar / planar_speed
         offset = obstacles[:, :2] - position[:2]
         along = offset @ heading
         across = offset @ np.array([-heading[1], heading[0]])
@@ -826,16 +827,16 @@ class MpcPolicy:
         line a stop brakes along); empty when the vehicle is all but still."""
         assert self._map is not None
         if self.planning == "3d":
-            speed = float(np.linalg.norm(velocity))
+            speed = norm(velocity)
             if speed < 0.1:
                 return np.zeros(0), np.zeros((0, 3))
             direction = np.asarray(velocity, dtype=np.float64) / speed
             return sample_ray3d(position, direction, length, 0.5 * self._map.resolution)
         planar = np.asarray(velocity[:2], dtype=np.float64)
-        norm = float(np.linalg.norm(planar))
-        if norm < 0.1:
+        planar_speed = norm(planar)
+        if planar_speed < 0.1:
             return np.zeros(0), np.zeros((0, 2))
-        return sample_ray(position, planar / norm, length, 0.5 * self._map.resolution)
+        return sample_ray(position, planar / planar_speed, length, 0.5 * self._map.resolution)
 
     def _free_along(self, offsets: np.ndarray, samples: np.ndarray, blocking: bool = True) -> float:
         """Distance [m] along sampled points to the first one whose column is blocked or
