@@ -773,8 +773,11 @@ class MpcPolicy:
             self._clear_along_velocity(position, velocity, obstacles),
         )
         free = min(along_path, along_ray)
-        if self._obstacle_ahead(position, velocity, obstacles):
-            speed = min(speed, self.stopping.cruise_limit(self.planner.steering_reserve))
+        # The steering reserve binds only above its cruise limit: below it (1 m/s, say)
+        # whether an obstacle is ahead cannot change the speed, and is not asked.
+        cruise = self.stopping.cruise_limit(self.planner.steering_reserve)
+        if cruise < speed and self._obstacle_ahead(position, velocity, obstacles):
+            speed = cruise
         if not math.isfinite(free):
             return math.inf, speed
         return free, min(speed, self.stopping.safe_speed(free, push))
