@@ -16,10 +16,10 @@ DDA indexing each layer in 3D; ``_reference_voxel_map.py``), on a map of its own
 updates taking turns scan by scan; the last line gives the per-scan ratio and checks that
 every layer came out bit-identical.
 
-Figures (2 cores, loaded by two other jobs; three runs): integrate_scan 0.39-0.40 ms
-median, the 0d3cf0a kernel 0.57-0.59 ms, per-scan ratio 0.67-0.68 (quartiles 0.65-0.72);
-insert_points 0.04 ms. (Before the walk was written out in the scan's loop, 09a2ce9: a
-ratio of 0.89-0.95.) What the update costs the MPC's whole decision, against release
+Figures (2 cores, one other job running): integrate_scan 0.34 ms median, the 0d3cf0a
+kernel 0.53 ms, per-scan ratio 0.63 (quartiles 0.61-0.66); insert_points 0.04 ms. (With
+the hits updated through a call each, 6642db5: 0.66-0.68; before the walk was written out
+in the scan's loop, 09a2ce9: 0.89-0.95.) What the update costs the MPC's whole decision, against release
 0.2 and the previous commit: ``bench_safe_speed.py --against PATH`` (docs/benchmarks.md).
 
 Run: .venv/bin/python benchmarks/bench_voxel_map.py [--scans 300]
