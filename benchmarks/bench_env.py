@@ -17,7 +17,9 @@ core), the episodes completed and their mean length.
 
 The second table steps 64 envs together, through SB3's ``DummyVecEnv`` (one
 ``env.step`` each) and through :class:`uav_nav_gym.vec_env.BatchedVecEnv` (one compiled
-call), on the same seeds and gentle actions, the two taking turns in blocks.
+call), on the same seeds and gentle actions, the two taking turns in blocks; its last row
+is the 3D world (``forest3d``: ``BatchedVecEnv`` steps it with
+:func:`uav_nav_gym.simulation3d.step3d_batch`). ``--only-vector`` prints this table alone.
 
 The robustness table steps one default-preset env with gusts and every lidar fault on
 against the nominal one, interleaved (target: >= 90% of nominal).
@@ -171,9 +173,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--only-world3d", action="store_true", help="print the 3D table alone (fast)"
     )
+    parser.add_argument(
+        "--only-vector",
+        action="store_true",
+        help="print the DummyVecEnv / BatchedVecEnv table alone (--presets, then forest3d)",
+    )
     args = parser.parse_args(argv)
     if args.only_world3d:
         _print_world3d_workload(args.world3d_steps, args.world3d_rounds)
+        return
+    if args.only_vector:
+        _print_vector_table(args)
         return
     print(
         f"{'preset':<8} {'workload':<8} {'raw env steps/s':>16} {'raw steps/CPU-s':>16} "
@@ -201,11 +211,20 @@ def main(argv: list[str] | None = None) -> None:
         "10,000 (gentle))"
     )
     print()
+    _print_vector_table(args)
+    print()
+    _print_robust_workload()
+    print()
+    _print_world3d_workload(args.world3d_steps, args.world3d_rounds)
+
+
+def _print_vector_table(args: argparse.Namespace) -> None:
+    """The DummyVecEnv / BatchedVecEnv table: ``args.presets`` (2D), then ``forest3d``."""
     print(
         f"{'preset':<8} {'DummyVecEnv steps/s':>20} {'BatchedVecEnv steps/s':>22} {'ratio':>6} "
         f"{'per CPU-s':>18} {'CPU ratio':>10}"
     )
-    for preset in args.presets:
+    for preset in [*args.presets, "forest3d"]:
         rates = _vector_throughput(preset, args.vector_envs, args.vector_steps, args.blocks)
         (dummy, dummy_cpu), (batched, batched_cpu) = rates["dummy"], rates["batched"]
         print(
@@ -214,12 +233,9 @@ def main(argv: list[str] | None = None) -> None:
         )
     print(
         f"({args.vector_envs} envs stepped together, {args.vector_steps} steps each, gentle "
-        f"random actions, the two interleaved in {args.blocks} blocks; one process)"
+        f"random actions, the two interleaved in {args.blocks} blocks; one process; "
+        "forest3d: the 3D world)"
     )
-    print()
-    _print_robust_workload()
-    print()
-    _print_world3d_workload(args.world3d_steps, args.world3d_rounds)
 
 
 # --- robustness workload: wind (mean + OU gusts) and sensor faults against nominal ---

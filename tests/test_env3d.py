@@ -391,15 +391,11 @@ def test_robustness_options_fly_in_3d_deterministically_and_dead_beams_never_ret
 
 
 def test_what_reads_a_2d_forest_fails_with_a_clear_error_in_3d():
-    from uav_nav_gym.vec_env import BatchedVecEnv
-
     env = UAVForestEnv(preset="forest3d")
     env.reset(seed=0)
     with pytest.raises(NotAvailableIn3DError, match="d\\*") as raised:
         _ = env.forest
     assert isinstance(raised.value, NotImplementedError) and isinstance(raised.value, ValueError)
-    with pytest.raises(NotAvailableIn3DError, match="BatchedVecEnv"):
-        BatchedVecEnv([lambda: UAVForestEnv(preset="forest3d")])
     with pytest.raises(ValueError, match="2D world"):
         _ = UAVForestEnv(preset="default").forest3d
 

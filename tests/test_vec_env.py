@@ -58,6 +58,22 @@ EVERYTHING = dataclasses.replace(
 ROBUST = robust_training_config(
     dataclasses.replace(DEFAULT, reward=RewardConfig(action_rate=0.5), target_speed=(0.5, 4.0))
 )
+# The 3D world (UAVForest3D-v0's preset), plain and with every option on: its scan applies
+# the lidar faults inside the compiled step, so they are compared there too.
+FOREST3D = env_preset("forest3d")
+EVERYTHING_3D = dataclasses.replace(
+    FOREST3D,
+    lidar=dataclasses.replace(FOREST3D.lidar, range_noise_std=0.05, dropout=0.1),
+    sensor_faults=FAULTY.sensor_faults,
+    wind=WINDY.wind,
+    action_delay=0.05,
+    mismatch=MISMATCHED.mismatch,
+    reward=EVERYTHING.reward,
+    target_speed=(0.5, 4.0),
+)
+ROBUST_3D = robust_training_config(
+    dataclasses.replace(FOREST3D, reward=RewardConfig(action_rate=0.5), target_speed=(0.5, 4.0))
+)
 
 
 def _pair(
@@ -105,25 +121,39 @@ def _assert_same_step(expected: tuple, got: tuple, step: int) -> None:
     ],
 )
 def test_batched_steps_equal_dummy_vec_env_bit_for_bit_across_episodes(config):
-    reference, batched = _pair(config, count=5, seed=11)
+    _assert_same_episodes(config, count=5, steps=400)
+
+
+@pytest.mark.parametrize(
+    "config", [FOREST3D, EVERYTHING_3D, ROBUST_3D], ids=["3d", "3d-all", "3d-robust-training"]
+)
+def test_batched_3d_steps_equal_dummy_vec_env_bit_for_bit_across_episodes(config):
+    _assert_same_episodes(config, count=4, steps=250)
+
+
+def _assert_same_episodes(config: EnvConfig, count: int, steps: int) -> None:
+    """Same seeds and actions through DummyVecEnv and BatchedVecEnv: every step equal,
+    automatic resets (with the seeds SB3 derives) included."""
+    reference, batched = _pair(config, count=count, seed=11)
     obs_a, obs_b = reference.reset(), batched.reset()
     for key in obs_a:
         assert np.array_equal(obs_a[key], obs_b[key])
     rng = np.random.default_rng(3)
     episodes_ended = 0
-    for step in range(400):
+    for step in range(steps):
         # Aggressive enough that episodes end (collisions, leaving the volume) and reset.
-        actions = rng.uniform(-0.7, 0.7, (5, 4)).astype(np.float32)
+        actions = rng.uniform(-0.7, 0.7, (count, 4)).astype(np.float32)
         actions[:, 0] += 0.05
         expected, got = reference.step(actions), batched.step(actions)
         _assert_same_step(expected, got, step)
         episodes_ended += int(expected[2].sum())
-    assert episodes_ended >= 5, "the comparison must cover automatic resets"
+    assert episodes_ended >= count, "the comparison must cover automatic resets"
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
-def test_two_threads_step_the_rows_exactly_as_one_and_restore_numbas_setting():
-    reference, batched = _pair(EVERYTHING, count=6, seed=4, threads=2)
+@pytest.mark.parametrize("config", [EVERYTHING, EVERYTHING_3D], ids=["2d", "3d"])
+def test_two_threads_step_the_rows_exactly_as_one_and_restore_numbas_setting(config):
+    reference, batched = _pair(config, count=6, seed=4, threads=2)
     reference.reset()
     batched.reset()
     before = numba.get_num_threads()
@@ -178,6 +208,12 @@ def test_mixed_sensors_or_foreign_envs_are_rejected_clearly():
         BatchedVecEnv([lambda: UAVForestEnv(config=DEFAULT), lambda: UAVForestEnv(config=other)])
     with pytest.raises(ValueError, match="steps only UAVForest-v0 envs"):
         BatchedVecEnv([lambda: gym.make("CartPole-v1")])
+    # A 2D and a 3D env, even with the same lidar: refused, naming both worlds.
+    flat_3d_lidar = dataclasses.replace(DEFAULT, lidar=FOREST3D.lidar)
+    with pytest.raises(ValueError, match=r"env 0 flies the 2D world .* env 1 flies the 3D"):
+        BatchedVecEnv(
+            [lambda: UAVForestEnv(config=flat_3d_lidar), lambda: UAVForestEnv(config=FOREST3D)]
+        )
     # Only the forest differs: accepted.
     BatchedVecEnv(
         [

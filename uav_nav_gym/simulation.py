@@ -429,6 +429,34 @@ def own_state_into(state: np.ndarray, bounds: ObservationBounds, out: Observatio
         out.quaternion[i] = q[i]
 
 
+@njit(cache=True, inline="always")
+def store_advance(
+    b: int,
+    step: AdvanceResult,
+    states: np.ndarray,
+    acceleration: np.ndarray,
+    rotor_acceleration: np.ndarray,
+    end_clearance: np.ndarray,
+    swept: np.ndarray,
+    path_low: np.ndarray,
+    path_high: np.ndarray,
+) -> None:
+    """Write one row's :class:`AdvanceResult` into row ``b`` of a batch's outputs (the
+    arrays of :class:`BatchInputs` ``states`` and of :class:`BatchGeometry`, unpacked:
+    the batched kernels bind them to locals before their parallel loop). Shared by the 2D
+    and 3D worlds' batched steps (:func:`advance_batch`,
+    :func:`uav_nav_gym.simulation3d.step3d_batch`)."""
+    end_clearance[b] = step.end_clearance
+    swept[b] = step.swept_clearance
+    for i in range(3):
+        acceleration[b, i] = step.acceleration[i]
+        rotor_acceleration[b, i] = step.rotor_acceleration[i]
+        path_low[b, i] = step.path_low[i]
+        path_high[b, i] = step.path_high[i]
+    for i in range(step.state.shape[0]):
+        states[b, i] = step.state[i]
+
+
 @njit(cache=True, parallel=True)
 def advance_batch(
     inputs: BatchInputs,
@@ -473,15 +501,10 @@ def advance_batch(
         step = AdvanceResult(
             *advance(states[b], commands[b], wind[b], gravity, drag[b], tau[b], dt, forest, spacing)
         )
-        end_clearance[b] = step.end_clearance
-        swept[b] = step.swept_clearance
-        for i in range(3):
-            acceleration[b, i] = step.acceleration[i]
-            rotor_acceleration[b, i] = step.rotor_acceleration[i]
-            path_low[b, i] = step.path_low[i]
-            path_high[b, i] = step.path_high[i]
-        for i in range(step.state.shape[0]):
-            states[b, i] = step.state[i]
+        store_advance(
+            b, step, states, acceleration, rotor_acceleration, end_clearance, swept,
+            path_low, path_high,
+        )  # fmt: skip
         row = ObservationBuffers(
             points[b], hits[b], ranges[b], position[b], velocity[b], quaternion[b]
         )

@@ -25,21 +25,38 @@ nearest surface at any sample.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba import prange
 
 from uav_nav_gym.dynamics import rotation_matrix
 from uav_nav_gym.geometry3d import Scene, clearance, terrain_height
 from uav_nav_gym.lidar3d import Beams, scan3d_into
 from uav_nav_gym.simulation import (
+    AdvanceResult,
+    BatchGeometry,
+    BatchVehicles,
     ObservationBounds,
+    ObservationBuffers,
     empty_observation,
     integrate_period,
     own_state_into,
+    store_advance,
 )
 
-__all__ = ["FAR", "advance3d", "observe3d", "path_clearance3d", "start_clearance", "step3d"]
+__all__ = [
+    "FAR",
+    "BatchFaults3D",
+    "BatchInputs3D",
+    "advance3d",
+    "observe3d",
+    "path_clearance3d",
+    "start_clearance",
+    "step3d",
+    "step3d_batch",
+]
 
 FAR = 1.0e3
 """Clearances are reported up to this distance [m] (only a vehicle far off the terrain's
@@ -310,3 +327,117 @@ def step3d(
         velocity,
         quaternion,
     )
+
+
+class BatchInputs3D(NamedTuple):
+    """The rows of one batched 3D step, row b for vehicle b.
+
+    Attributes:
+        states: (B, 9) states, overwritten with the new states.
+        commands: (B, S, 4), wind: (B, S, 3): as
+            :class:`uav_nav_gym.simulation.BatchInputs`.
+        scenes: a ``numba.typed.List`` of B :class:`~uav_nav_gym.geometry3d.Scene`, each
+            row's forest (a list, not padded arrays: rows differ in shape counts and
+            terrain grids, and the scene arrays are passed as the single env has them).
+    """
+
+    states: np.ndarray
+    commands: np.ndarray
+    wind: np.ndarray
+    scenes: object
+
+
+class BatchFaults3D(NamedTuple):
+    """Each row's lidar faults for this step, the fields of :func:`observe3d`'s ``faults``
+    with a leading batch axis (a row without faults: ``max_range``, no dead beam, no
+    clutter).
+
+    Attributes:
+        sensed_range: (B,) float64 [m].
+        dead: (B, N) bool.
+        clutter: (B, K) float64 the spurious returns' uniforms, row b's first
+            ``clutter_counts[b]`` (zero-padded after).
+        clutter_counts: (B,) int64.
+        clutter_low, clutter_high: (B,) float64 the spurious returns' range [m].
+    """
+
+    sensed_range: np.ndarray
+    dead: np.ndarray
+    clutter: np.ndarray
+    clutter_counts: np.ndarray
+    clutter_low: np.ndarray
+    clutter_high: np.ndarray
+
+
+@numba.njit(cache=True, parallel=True)
+def step3d_batch(
+    inputs: BatchInputs3D,
+    vehicles: BatchVehicles,
+    dt: float,
+    spacing: float,
+    beams: Beams,
+    bounds: ObservationBounds,
+    faults: BatchFaults3D,
+    geometry: BatchGeometry,
+    observations: ObservationBuffers,
+) -> None:
+    """:func:`step3d` for ``B`` independent vehicles in the 3D world, in one call.
+
+    Each row runs :func:`step3d` itself, so a batch row equals what one env computes,
+    bit for bit (``tests/test_vec_env.py``); rows run in parallel over numba's threads
+    and share no output, so the result does not depend on the thread count.
+
+    Args:
+        inputs: the rows' states (overwritten with the new states), commands, wind and
+            scenes; vehicles: each row's true vehicle; dt: the substep [s]; spacing: as
+            :func:`advance3d`.
+        beams, bounds: the lidar and the observation's bounds, shared; faults: each row's
+            lidar faults for this step.
+        geometry, observations: preallocated outputs with a leading batch axis, row b for
+            vehicle b (``observations.ranges`` the faulty, pre-noise ranges).
+    """
+    # Arrays bound to locals before the parallel loop, as advance_batch does (numba's
+    # parfor lowering loses writes through a tuple's field inside prange).
+    states, commands, wind, scenes = inputs.states, inputs.commands, inputs.wind, inputs.scenes
+    gravity, drag, tau = vehicles.gravity, vehicles.drag, vehicles.attitude_time_constant
+    acceleration, rotor_acceleration = geometry.acceleration, geometry.rotor_acceleration
+    end_clearance, swept = geometry.end_clearance, geometry.swept_clearance
+    path_low, path_high = geometry.path_low, geometry.path_high
+    points, hits, ranges = observations.points, observations.hits, observations.ranges
+    position, velocity = observations.position, observations.velocity
+    quaternion = observations.quaternion
+    position_low, position_high = bounds.position_low, bounds.position_high
+    velocity_bound = bounds.velocity_bound
+    sensed, dead, clutter = faults.sensed_range, faults.dead, faults.clutter
+    clutter_counts = faults.clutter_counts
+    clutter_low, clutter_high = faults.clutter_low, faults.clutter_high
+    for b in prange(states.shape[0]):
+        row_faults = (
+            sensed[b],
+            dead[b],
+            clutter[b, : clutter_counts[b]],
+            clutter_low[b],
+            clutter_high[b],
+        )
+        stepped = step3d(
+            states[b],
+            commands[b],
+            wind[b],
+            (gravity, drag[b], tau[b], dt),
+            scenes[np.int64(b)],  # prange counts unsigned; the list takes int64
+            spacing,
+            (beams, position_low, position_high, velocity_bound, row_faults),
+        )
+        step = AdvanceResult(
+            stepped[0], stepped[1], stepped[2], stepped[3], stepped[4], stepped[5], stepped[6]
+        )
+        store_advance(
+            b, step, states, acceleration, rotor_acceleration, end_clearance, swept,
+            path_low, path_high,
+        )  # fmt: skip
+        points[b] = stepped[7]
+        hits[b] = stepped[8]
+        ranges[b] = stepped[9]
+        position[b] = stepped[10]
+        velocity[b] = stepped[11]
+        quaternion[b] = stepped[12]

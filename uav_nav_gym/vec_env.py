@@ -1,4 +1,5 @@
-"""A stable-baselines3 ``VecEnv`` that steps many ``UAVForest-v0`` envs in one compiled call.
+"""A stable-baselines3 ``VecEnv`` that steps many ``UAVForest-v0`` (or ``UAVForest3D-v0``)
+envs in one compiled call.
 
 :class:`BatchedVecEnv` behaves like SB3's ``DummyVecEnv`` over the same envs (same seeds
 give the same observations, rewards, dones and infos, bit for bit; see
@@ -6,6 +7,12 @@ give the same observations, rewards, dones and infos, bit for bit; see
 (:func:`uav_nav_gym.simulation.advance_batch`, on ``threads`` cores), instead of
 ``B`` Python ``env.step`` calls on one core. That is what PPO training needs on a 2-core
 machine: see ``benchmarks/bench_training.py``.
+
+**Both worlds.** A batch flies one world: all its envs 2D or all 3D (a mixed batch is
+refused). In the 3D world the call is :func:`uav_nav_gym.simulation3d.step3d_batch`
+(the single env's compiled :func:`~uav_nav_gym.simulation3d.step3d` per row, its lidar
+faults inside the scan as there, each env's scene read from a ``numba.typed.List``); the
+rest of the step (rewards, terminations, infos, resets) is this class's one code path.
 
 What stays per env: ``reset`` (forest generation is Python and runs once per episode,
 and so do the draws of the robustness options: whether the episode has each, its
@@ -41,11 +48,10 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from uav_nav_gym import dynamics, rewards, sensors, simulation
+from uav_nav_gym import dynamics, rewards, sensors, simulation, simulation3d
 from uav_nav_gym.actions import actions_to_commands
 from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.env import COLLISION_SAMPLE_SPACING, VELOCITY_BOUND, UAVForestEnv
-from uav_nav_gym.world3d import NotAvailableIn3DError
 
 # Config fields that must agree across the batch (one compiled call shares them); the
 # forest may differ, e.g. a density curriculum per env.
@@ -80,8 +86,9 @@ class BatchedVecEnv(DummyVecEnv):
 
     Args:
         env_fns: callables returning the envs; each must be a ``UAVForestEnv`` or a
-            wrapper of one (``env.unwrapped``), and all must share the vehicle, lidar,
-            reward, timing, goal radius and flight volume (the forest may differ).
+            wrapper of one (``env.unwrapped``), all in the same world (2D or 3D), and all
+            must share the vehicle, lidar, reward, timing, goal radius and flight volume
+            (the forest may differ).
         threads: numba threads that step the rows (1 to ``numba.config.NUMBA_NUM_THREADS``,
             the machine's cores by default). 1 by default: numba's OpenMP workers spin
             between calls, so with 2 on a 2-core machine training runs about a tenth faster
@@ -90,8 +97,8 @@ class BatchedVecEnv(DummyVecEnv):
             not depend on it.
 
     Raises:
-        ValueError: if an env is not a UAVForestEnv, the shared settings differ, or
-            ``threads`` is out of range.
+        ValueError: if an env is not a UAVForestEnv, the envs fly different worlds (2D and
+            3D), the shared settings differ, or ``threads`` is out of range.
     """
 
     def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], threads: int = 1) -> None:
@@ -111,15 +118,17 @@ class BatchedVecEnv(DummyVecEnv):
                     f"env {index} is a {type(base).__name__}: BatchedVecEnv steps only "
                     "UAVForest-v0 envs; use DummyVecEnv for other envs."
                 )
-            if base.config.forest3d is not None:
-                raise NotAvailableIn3DError(
-                    f"env {index} flies the 3D world (UAVForest3D-v0): BatchedVecEnv steps "
-                    "the 2D world's trunks only and is not yet available for the 3D world; "
-                    "use stable-baselines3's DummyVecEnv or SubprocVecEnv."
-                )
             self._bases.append(base)
         config = self._bases[0].config
+        self._world3d = config.forest3d is not None
         for index, base in enumerate(self._bases[1:], start=1):
+            if (base.config.forest3d is not None) != self._world3d:
+                worlds = ("the 2D world (UAVForest-v0)", "the 3D world (UAVForest3D-v0)")
+                raise ValueError(
+                    f"env 0 flies {worlds[self._world3d]} but env {index} flies "
+                    f"{worlds[not self._world3d]}: a batch steps one world; build every "
+                    "env of a BatchedVecEnv in the same world (two batches for two worlds)."
+                )
             if _shared_settings(base.config) != _shared_settings(config):
                 raise ValueError(
                     f"env {index} has different {', '.join(_SHARED_FIELDS)} from env 0: a "
@@ -138,6 +147,19 @@ class BatchedVecEnv(DummyVecEnv):
         self._goals = np.zeros((n, 3))
         self._tree_counts = np.zeros(n, dtype=np.int64)
         self._trees = np.zeros((n, 1, 4))
+        # The 3D world: each env's scene (filled at reset) and the rows of its lidar
+        # faults (nominal until an episode draws faults; clutter grows as drawn).
+        self._beams3d = lead._beams3d
+        self._scenes: Any = None
+        rays = self._directions.shape[0]
+        self._faults3d = simulation3d.BatchFaults3D(
+            np.full(n, float(config.lidar.max_range)),
+            np.zeros((n, rays), dtype=np.bool_),
+            np.zeros((n, 0)),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n),
+            np.zeros(n),
+        )
         # The actions given at the previous step (the action-rate term), zeros at reset.
         self._previous_actions = np.zeros((n, 4))
         # Each env's true vehicle (model mismatch) and command rows per substep.
@@ -185,6 +207,9 @@ class BatchedVecEnv(DummyVecEnv):
     # ------------------------------------------------------------------ resets
     def reset(self) -> VecEnvObs:
         obs = super().reset()
+        if self._world3d and self._scenes is None:
+            # One typed list for the batch's life; each reset replaces its env's row.
+            self._scenes = numba.typed.List([base.forest3d.scene for base in self._bases])
         for index in range(self.num_envs):
             self._load(index)
         return obs
@@ -192,17 +217,26 @@ class BatchedVecEnv(DummyVecEnv):
     def _load(self, index: int) -> None:
         """Copy env ``index``'s freshly reset episode (state, forest, goal) into the batch."""
         base = self._bases[index]
-        trees = base.forest.trees
-        if trees.shape[0] > self._trees.shape[1]:
-            grown = np.zeros((self.num_envs, trees.shape[0], 4))
-            grown[:, : self._trees.shape[1]] = self._trees
-            self._trees = grown
-        self._trees[index, : trees.shape[0]] = trees
-        self._tree_counts[index] = trees.shape[0]
+        if self._world3d:
+            self._scenes[index] = base.forest3d.scene
+            faults = self._faults3d
+            if base._faults is None:  # this episode's scans are nominal
+                faults.sensed_range[index] = self._beams3d.max_range
+                faults.dead[index] = False
+                faults.clutter_counts[index] = 0
+                faults.clutter_low[index] = faults.clutter_high[index] = 0.0
+        else:
+            trees = base.forest.trees
+            if trees.shape[0] > self._trees.shape[1]:
+                grown = np.zeros((self.num_envs, trees.shape[0], 4))
+                grown[:, : self._trees.shape[1]] = self._trees
+                self._trees = grown
+            self._trees[index, : trees.shape[0]] = trees
+            self._tree_counts[index] = trees.shape[0]
         self._states[index] = base._state
         self._steps[index] = 0
         self._goal_distance[index] = base._goal_distance
-        self._goals[index] = base.forest.goal
+        self._goals[index] = base._goal
         true = base.true_vehicle
         self._mass[index] = true.mass
         self._thrust_scale[index] = true.thrust_scale
@@ -348,33 +382,42 @@ class BatchedVecEnv(DummyVecEnv):
             wind=wind,
         )
         points, hits = self.buf_obs["points"], self.buf_obs["hits"]
+        geometry = simulation.BatchGeometry(
+            physics.acceleration,
+            physics.rotor_acceleration,
+            physics.end_clearance,
+            physics.swept,
+            physics.path_low,
+            physics.path_high,
+        )
+        observations = simulation.ObservationBuffers(
+            points,
+            hits,
+            physics.ranges,
+            self.buf_obs["position"],
+            self.buf_obs["velocity"],
+            physics.quaternion,
+        )
+        dt = config.control_period / config.substeps
+        # After the wind, as the single env draws this step's spurious returns.
+        faults3d = self._step_faults3d() if self._world3d else None
         previous_threads = numba.get_num_threads()
         numba.set_num_threads(self.threads)
         try:
-            simulation.advance_batch(
-                simulation.BatchInputs(physics.states, rows, wind, self._trees, self._tree_counts),
-                self._vehicles,
-                config.control_period / config.substeps,
-                COLLISION_SAMPLE_SPACING,
-                self._lidar,
-                self._bounds,
-                simulation.BatchGeometry(
-                    physics.acceleration,
-                    physics.rotor_acceleration,
-                    physics.end_clearance,
-                    physics.swept,
-                    physics.path_low,
-                    physics.path_high,
-                ),
-                simulation.ObservationBuffers(
-                    points,
-                    hits,
-                    physics.ranges,
-                    self.buf_obs["position"],
-                    self.buf_obs["velocity"],
-                    physics.quaternion,
-                ),
-            )
+            if faults3d is not None:
+                simulation3d.step3d_batch(
+                    simulation3d.BatchInputs3D(physics.states, rows, wind, self._scenes),
+                    self._vehicles, dt, COLLISION_SAMPLE_SPACING, self._beams3d, self._bounds,
+                    faults3d, geometry, observations,
+                )  # fmt: skip
+            else:
+                simulation.advance_batch(
+                    simulation.BatchInputs(
+                        physics.states, rows, wind, self._trees, self._tree_counts
+                    ),
+                    self._vehicles, dt, COLLISION_SAMPLE_SPACING, self._lidar, self._bounds,
+                    geometry, observations,
+                )  # fmt: skip
         finally:
             numba.set_num_threads(previous_threads)
         self.buf_obs["attitude"][:] = physics.quaternion
@@ -382,8 +425,9 @@ class BatchedVecEnv(DummyVecEnv):
         self._states = physics.states.copy()
         self._steps += 1
         for index, base in enumerate(self._bases):
-            # Each env's episode draws (faults or not, their noise) as the single env's.
-            if base._faults is not None:
+            # Each env's episode draws (faults or not, their noise) as the single env's;
+            # the 3D scan applied its faults already (as the single 3D env's does).
+            if base._faults is not None and not self._world3d:
                 base._faults.apply(
                     physics.ranges[index], hits[index], points[index], config.lidar,
                     self._directions, base.np_random,
@@ -394,6 +438,26 @@ class BatchedVecEnv(DummyVecEnv):
                     base.np_random,
                 )  # fmt: skip
         return physics
+
+    def _step_faults3d(self) -> simulation3d.BatchFaults3D:
+        """This step's lidar faults of the 3D rows: each faulty episode's row refreshed
+        from its env (:meth:`UAVForestEnv._scan3d_arguments`, which draws the step's
+        spurious returns from its ``np_random`` as the single env's step does)."""
+        faults = self._faults3d
+        for index, base in enumerate(self._bases):
+            if base._faults is None:
+                continue
+            sensed, dead, clutter, low, high = base._scan3d_arguments()[-1]
+            if clutter.shape[0] > faults.clutter.shape[1]:
+                grown = np.zeros((self.num_envs, clutter.shape[0]))
+                grown[:, : faults.clutter.shape[1]] = faults.clutter
+                faults = self._faults3d = faults._replace(clutter=grown)
+            faults.sensed_range[index] = sensed
+            faults.dead[index] = dead
+            faults.clutter[index, : clutter.shape[0]] = clutter
+            faults.clutter_counts[index] = clutter.shape[0]
+            faults.clutter_low[index], faults.clutter_high[index] = low, high
+        return faults
 
     def _write_infos(
         self,
