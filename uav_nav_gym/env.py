@@ -116,14 +116,14 @@ robustness options are the 2D world's; ``env.unwrapped.forest3d`` is the ground-
 forest (measurement side). ``reset(options={"scene": Scene, "start": (3,), "goal":
 (3,)})`` flies a hand-built :class:`~uav_nav_gym.geometry3d.Scene`.
 
-Not available in the 3D world (each raises
+Not available in the 3D world (it raises
 :class:`~uav_nav_gym.world3d.NotAvailableIn3DError`, a ``NotImplementedError`` and a
 ``ValueError``, saying so): ``env.forest`` (the 2D forest; the evaluation reads
 ``env.unwrapped.forest3d`` instead: the 3D optimal path d*, SPL and time score, the
-privileged 3D oracle and the ``forest3d`` suite) and
-:class:`~uav_nav_gym.vec_env.BatchedVecEnv`. The MPC plans in 3D with
-``planning="3d"``; no PPO is trained for the 3D lidar. ``render()`` draws the 3D world
-from above.
+privileged 3D oracle and the ``forest3d`` suite).
+:class:`~uav_nav_gym.vec_env.BatchedVecEnv` steps 3D envs (all of a batch in one world).
+The MPC plans in 3D with ``planning="3d"``; the PPO has a 3D model
+(``planners/ppo/models/ppo_uavforest3d.zip``). ``render()`` draws the 3D world from above.
 
 ## Arguments
 ``gym.make("UAVForest-v0", preset="default" | "sparse" | "dense" | "paper",

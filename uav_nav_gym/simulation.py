@@ -429,30 +429,22 @@ def own_state_into(state: np.ndarray, bounds: ObservationBounds, out: Observatio
         out.quaternion[i] = q[i]
 
 
-@njit(cache=True, inline="always")
-def store_advance(
-    b: int,
-    step: AdvanceResult,
-    states: np.ndarray,
-    acceleration: np.ndarray,
-    rotor_acceleration: np.ndarray,
-    end_clearance: np.ndarray,
-    swept: np.ndarray,
-    path_low: np.ndarray,
-    path_high: np.ndarray,
-) -> None:
-    """Write one row's :class:`AdvanceResult` into row ``b`` of a batch's outputs (the
-    arrays of :class:`BatchInputs` ``states`` and of :class:`BatchGeometry`, unpacked:
-    the batched kernels bind them to locals before their parallel loop). Shared by the 2D
-    and 3D worlds' batched steps (:func:`advance_batch`,
-    :func:`uav_nav_gym.simulation3d.step3d_batch`)."""
-    end_clearance[b] = step.end_clearance
-    swept[b] = step.swept_clearance
+@njit(cache=True)
+def store_advance(b: int, step: AdvanceResult, states: np.ndarray, geometry: BatchGeometry) -> None:
+    """Write one row's :class:`AdvanceResult` into row ``b`` of a batch's ``states``
+    (B, 9) and ``geometry``; shared by the 2D and 3D worlds' batched steps
+    (:func:`advance_batch`, :func:`uav_nav_gym.simulation3d.step3d_batch`).
+
+    Not inlined, on purpose: called inside a ``prange`` loop, it reads the NamedTuple's
+    fields in a function of its own, which numba's parfor lowering does not rewrite (it
+    loses writes made through a tuple's field inside the loop itself, numba 0.68)."""
+    geometry.end_clearance[b] = step.end_clearance
+    geometry.swept_clearance[b] = step.swept_clearance
     for i in range(3):
-        acceleration[b, i] = step.acceleration[i]
-        rotor_acceleration[b, i] = step.rotor_acceleration[i]
-        path_low[b, i] = step.path_low[i]
-        path_high[b, i] = step.path_high[i]
+        geometry.acceleration[b, i] = step.acceleration[i]
+        geometry.rotor_acceleration[b, i] = step.rotor_acceleration[i]
+        geometry.path_low[b, i] = step.path_low[i]
+        geometry.path_high[b, i] = step.path_high[i]
     for i in range(step.state.shape[0]):
         states[b, i] = step.state[i]
 
@@ -490,9 +482,6 @@ def advance_batch(
     states, commands, wind = inputs.states, inputs.commands, inputs.wind
     trees, tree_counts = inputs.trees, inputs.tree_counts
     gravity, drag, tau = vehicles.gravity, vehicles.drag, vehicles.attitude_time_constant
-    acceleration, rotor_acceleration = geometry.acceleration, geometry.rotor_acceleration
-    end_clearance, swept = geometry.end_clearance, geometry.swept_clearance
-    path_low, path_high = geometry.path_low, geometry.path_high
     points, hits, ranges = observations.points, observations.hits, observations.ranges
     position, velocity = observations.position, observations.velocity
     quaternion = observations.quaternion
@@ -501,10 +490,7 @@ def advance_batch(
         step = AdvanceResult(
             *advance(states[b], commands[b], wind[b], gravity, drag[b], tau[b], dt, forest, spacing)
         )
-        store_advance(
-            b, step, states, acceleration, rotor_acceleration, end_clearance, swept,
-            path_low, path_high,
-        )  # fmt: skip
+        store_advance(b, step, states, geometry)
         row = ObservationBuffers(
             points[b], hits[b], ranges[b], position[b], velocity[b], quaternion[b]
         )

@@ -397,15 +397,10 @@ def step3d_batch(
             vehicle b (``observations.ranges`` the faulty, pre-noise ranges).
     """
     # Arrays bound to locals before the parallel loop, as advance_batch does (numba's
-    # parfor lowering loses writes through a tuple's field inside prange).
+    # parfor lowering loses writes through a tuple's field inside prange); the outputs
+    # are written by functions of their own (store_advance, _store_observation).
     states, commands, wind, scenes = inputs.states, inputs.commands, inputs.wind, inputs.scenes
     gravity, drag, tau = vehicles.gravity, vehicles.drag, vehicles.attitude_time_constant
-    acceleration, rotor_acceleration = geometry.acceleration, geometry.rotor_acceleration
-    end_clearance, swept = geometry.end_clearance, geometry.swept_clearance
-    path_low, path_high = geometry.path_low, geometry.path_high
-    points, hits, ranges = observations.points, observations.hits, observations.ranges
-    position, velocity = observations.position, observations.velocity
-    quaternion = observations.quaternion
     position_low, position_high = bounds.position_low, bounds.position_high
     velocity_bound = bounds.velocity_bound
     sensed, dead, clutter = faults.sensed_range, faults.dead, faults.clutter
@@ -431,13 +426,23 @@ def step3d_batch(
         step = AdvanceResult(
             stepped[0], stepped[1], stepped[2], stepped[3], stepped[4], stepped[5], stepped[6]
         )
-        store_advance(
-            b, step, states, acceleration, rotor_acceleration, end_clearance, swept,
-            path_low, path_high,
-        )  # fmt: skip
-        points[b] = stepped[7]
-        hits[b] = stepped[8]
-        ranges[b] = stepped[9]
-        position[b] = stepped[10]
-        velocity[b] = stepped[11]
-        quaternion[b] = stepped[12]
+        store_advance(b, step, states, geometry)
+        _store_observation(
+            b,
+            ObservationBuffers(
+                stepped[7], stepped[8], stepped[9], stepped[10], stepped[11], stepped[12]
+            ),
+            observations,
+        )
+
+
+@numba.njit(cache=True)
+def _store_observation(b: int, row: ObservationBuffers, out: ObservationBuffers) -> None:
+    """Copy one vehicle's observation arrays ``row`` into row ``b`` of the batch's ``out``
+    (not inlined, for the reason :func:`uav_nav_gym.simulation.store_advance` gives)."""
+    out.points[b] = row.points
+    out.hits[b] = row.hits
+    out.ranges[b] = row.ranges
+    out.position[b] = row.position
+    out.velocity[b] = row.velocity
+    out.quaternion[b] = row.quaternion

@@ -92,7 +92,7 @@ _STRIDE_REACH = 1.0
 
 class NotAvailableIn3DError(NotImplementedError, ValueError):
     """Something of the 2D world that the 3D world does not have (``env.forest``, whose
-    3D counterpart is ``env.forest3d``; ``BatchedVecEnv``): a ``NotImplementedError``
+    3D counterpart is ``env.forest3d``): a ``NotImplementedError``
     that is also a ``ValueError``, so callers catching either see it."""
 
 
