@@ -26,7 +26,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-from planners.ppo.features import ObservationEncoder
+from planners.ppo.features import make_encoder
 
 
 class SuccessorSamples(NamedTuple):
@@ -58,8 +58,10 @@ class EncodedRolloutBuffer(RolloutBuffer):
     Args:
         buffer_size, observation_space, action_space, device, gae_lambda, gamma, n_envs:
             as SB3's ``DictRolloutBuffer`` (``observation_space`` is the env's ``Dict``).
-        channels, ground_margin: the extractor's settings (its ``features_extractor_kwargs``),
-            so the buffer encodes exactly as the extractor would.
+        channels, ground_margin, encoding: the extractor's settings (its
+            ``features_extractor_kwargs``), so the buffer encodes exactly as the extractor
+            would (``encoding``: ``"2d"`` or ``"3d"``, :func:`planners.ppo.features.
+            make_encoder`).
 
     Attributes:
         successors: when True, :meth:`get` yields :class:`SuccessorSamples` instead of
@@ -81,13 +83,14 @@ class EncodedRolloutBuffer(RolloutBuffer):
         *,
         channels: int,
         ground_margin: float,
+        encoding: str = "2d",
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(
                 f"EncodedRolloutBuffer needs the UAVForest-v0 Dict observation space, got "
                 f"{observation_space}; use SB3's default buffer for other envs."
             )
-        self.encoder = ObservationEncoder(observation_space, channels, ground_margin)
+        self.encoder = make_encoder(observation_space, channels, ground_margin, encoding)
         encoded = spaces.Box(-np.inf, np.inf, shape=(self.encoder.size,), dtype=np.float32)
         super().__init__(buffer_size, encoded, action_space, device, gae_lambda, gamma, n_envs)
 

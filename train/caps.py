@@ -63,7 +63,7 @@ def spatial_noise_mask(encoder: Any, spare_velocity: bool = False) -> torch.Tens
     if encoder.speed_input:
         mask[-1] = 0.0
     if spare_velocity:
-        state = mask[encoder.azimuth_bins :]
+        state = mask[encoder.lidar_size :]
         state[VELOCITY_ENTRIES] = 0.0
     return mask
 

@@ -1,4 +1,5 @@
-"""Training and evaluation envs: the plain ``UAVForest-v0`` with a tree-density curriculum.
+"""Training and evaluation envs: the plain ``UAVForest-v0`` (or ``UAVForest3D-v0``) with a
+tree-density curriculum.
 
 The agent observes the env's own ``Dict`` observation unchanged (no observation wrapper);
 the only wrapper, :class:`DensityCurriculum`, changes the *next* forest's tree density.
@@ -28,15 +29,27 @@ class DensityCurriculum(
     """Lets a callback set the tree density [trees/m^2] used from the next ``reset`` on."""
 
     def set_density(self, density: float) -> None:
-        """Forests generated from the next reset have ``density`` trees per m^2."""
+        """Forests generated from the next reset have ``density`` trees per m^2 (trunks
+        per m^2 of ``config.forest3d`` in the 3D world)."""
         base = self.env.unwrapped
         # EnvConfig is frozen; the env reads config.forest at every reset, so swapping the
         # config changes the next forest and nothing else (spaces do not depend on density).
-        base.config = with_forest(base.config, density=float(density))
+        base.config = with_density(base.config, float(density))
 
     def get_density(self) -> float:
-        """Current tree density [trees/m^2]."""
-        return float(self.env.unwrapped.config.forest.density)
+        """Current tree density [trees/m^2] (the 3D world's trunks per m^2)."""
+        config = self.env.unwrapped.config
+        world = config.forest if config.forest3d is None else config.forest3d
+        return float(world.density)
+
+
+def with_density(config: EnvConfig, density: float) -> EnvConfig:
+    """``config`` with its world's density: the 2D forest's, or the 3D forest's trunks."""
+    if config.forest3d is not None:
+        return dataclasses.replace(
+            config, forest3d=dataclasses.replace(config.forest3d, density=density)
+        )
+    return with_forest(config, density=density)
 
 
 class ShallowInfoDummyVecEnv(DummyVecEnv):
@@ -69,11 +82,12 @@ class ShallowInfoDummyVecEnv(DummyVecEnv):
 
 
 def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> EnvConfig:
-    """The env config trained on: ``base`` (default preset) with the training reward weights,
+    """The env config trained on: ``base`` (the default preset of ``hp.world``: ``default``
+    in 2D, ``forest3d`` in 3D) with the training reward weights,
     commanded speeds drawn from ``[target_speed_low, target_speed_high]``, the curriculum's
     starting density and, with ``robust_training``, the robust training distribution
     (:func:`uav_nav_gym.config.robust_training_config`)."""
-    base = base if base is not None else env_preset("default")
+    base = base if base is not None else world_base_config(hp)
     reward = dataclasses.replace(
         base.reward if base.reward is not None else RewardConfig(),
         collision=hp.reward_collision,
@@ -90,7 +104,13 @@ def training_config(hp: PpoHyperparameters, base: EnvConfig | None = None) -> En
     config = dataclasses.replace(base, reward=reward, target_speed=speed)
     if hp.robust_training:
         config = robust_training_config(config)
-    return with_forest(config, density=hp.density_start)
+    return with_density(config, hp.density_start)
+
+
+def world_base_config(hp: PpoHyperparameters) -> EnvConfig:
+    """The env preset of ``hp.world``: ``default`` (``UAVForest-v0``) or ``forest3d``
+    (``UAVForest3D-v0``)."""
+    return env_preset("forest3d" if hp.world == "3d" else "default")
 
 
 def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:

@@ -17,6 +17,8 @@ from uav_nav_gym.seeding import TRAINING
 
 VecEnvKind = Literal["batched", "dummy", "subproc"]
 VEC_ENV_KINDS: tuple[str, ...] = ("batched", "dummy", "subproc")
+World = Literal["2d", "3d"]
+WORLDS: tuple[str, ...] = ("2d", "3d")
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,12 @@ class PpoHyperparameters:
             of :data:`uav_nav_gym.seeding.VALIDATION`, each flown in every cell of
             ``train.validation.VALIDATION_CELLS``).
         checkpoint_freq: env steps between checkpoints.
+        world: ``"2d"`` trains on ``UAVForest-v0`` (the ``default`` preset, the 2D
+            encoding, validated on :data:`train.validation.VALIDATION_CELLS`), ``"3d"`` on
+            ``UAVForest3D-v0`` (the ``forest3d`` preset, the 3D encoding of
+            :mod:`planners.ppo.features3d`, validated on
+            :data:`train.validation.VALIDATION_CELLS_3D`); the densities are then the 3D
+            forest's trunks per m^2.
     """
 
     total_timesteps: int = 3_000_000
@@ -141,6 +149,7 @@ class PpoHyperparameters:
     eval_freq: int = 250_000
     eval_episodes: int = 10
     checkpoint_freq: int = 500_000
+    world: World = "2d"
 
     def __post_init__(self) -> None:
         positive_ints = (
@@ -152,6 +161,8 @@ class PpoHyperparameters:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name}={value!r} is invalid: expected an integer >= 1.")
+        if self.world not in WORLDS:
+            raise ValueError(f"world={self.world!r} is invalid: expected one of {WORLDS}.")
         if self.vec_env not in VEC_ENV_KINDS:
             raise ValueError(
                 f"vec_env={self.vec_env!r} is invalid: expected one of {VEC_ENV_KINDS}."
@@ -216,6 +227,18 @@ PRESETS: dict[str, PpoHyperparameters] = {
     "full": PpoHyperparameters(),
     # A quick look at whether learning starts (a few minutes).
     "short": PpoHyperparameters(total_timesteps=500_000, eval_freq=100_000, eval_episodes=20),
+    # The 3D world's model (planners/ppo/models/ppo_uavforest3d.zip): the full recipe on
+    # UAVForest3D-v0, a trunk-density curriculum up to the forest3d preset's 0.11 and
+    # commanded speeds to 3 m/s (its validation cells fly 1 and 2 m/s). Its step budget is
+    # what fitted in an hour on one loaded core (the model card says how many).
+    "forest3d": PpoHyperparameters(
+        world="3d",
+        total_timesteps=2_000_000,
+        density_start=0.03,
+        density_end=0.11,
+        target_speed_high=3.0,
+        checkpoint_freq=250_000,
+    ),
     # Seconds: for tests and smoke checks; a tiny net and few envs.
     "smoke": PpoHyperparameters(
         total_timesteps=2_048,
@@ -235,7 +258,7 @@ PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)
 
 
 def preset(name: str) -> PpoHyperparameters:
-    """The named preset (``full``, ``short`` or ``smoke``)."""
+    """The named preset (``full``, ``short``, ``forest3d`` or ``smoke``)."""
     if name not in PRESETS:
         raise ValueError(
             f"hyperparameter preset {name!r} is unknown: expected one of {PRESET_NAMES}."

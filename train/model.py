@@ -42,16 +42,21 @@ def linear_schedule(initial: float, final_fraction: float) -> Callable[[float], 
 
 
 def policy_kwargs(hp: PpoHyperparameters, config: EnvConfig) -> dict[str, Any]:
-    """The actor-critic's architecture (the extractor is shared by actor and critic)."""
+    """The actor-critic's architecture (the extractor is shared by actor and critic); in
+    the 3D world (``config.forest3d`` set) its encoding is ``"3d"``
+    (:mod:`planners.ppo.features3d`); a 2D model's kwargs name no encoding, as before."""
+    extractor: dict[str, Any] = {
+        "channels": config.lidar.channels,
+        "elevation_fov": config.lidar.elevation_fov,
+        "ground_margin": GROUND_MARGIN,
+        "lidar_features": hp.lidar_features,
+        "state_features": hp.state_features,
+    }
+    if config.forest3d is not None:
+        extractor["encoding"] = "3d"
     return {
         "features_extractor_class": LidarGoalExtractor,
-        "features_extractor_kwargs": {
-            "channels": config.lidar.channels,
-            "elevation_fov": config.lidar.elevation_fov,
-            "ground_margin": GROUND_MARGIN,
-            "lidar_features": hp.lidar_features,
-            "state_features": hp.state_features,
-        },
+        "features_extractor_kwargs": extractor,
         "net_arch": {"pi": list(hp.net_arch), "vf": list(hp.net_arch)},
         "log_std_init": hp.log_std_init,
         "activation_fn": torch.nn.Tanh,
@@ -101,6 +106,7 @@ def build_model(
         rollout_buffer_kwargs={
             "channels": extractor["channels"],
             "ground_margin": extractor["ground_margin"],
+            "encoding": extractor.get("encoding", "2d"),
         },
         learning_rate=linear_schedule(hp.learning_rate, hp.final_learning_rate_fraction),
         n_steps=hp.n_steps,

@@ -1,4 +1,5 @@
-"""Train the PPO pilot on UAVForest-v0: ``python -m train.ppo [--preset full] [...]``.
+"""Train the PPO pilot on UAVForest-v0: ``python -m train.ppo [--preset full] [...]``; on
+the 3D world ``UAVForest3D-v0``: ``python -m train.ppo --preset forest3d`` (or ``--world 3d``).
 
 Outputs in ``--out`` (default ``runs/ppo``): TensorBoard logs (``tb/``), checkpoints
 (``checkpoints/``), ``best_model.zip`` (best validation success rate so far),
@@ -16,7 +17,12 @@ instead of its point cloud), stepping ``num_envs`` envs in one compiled call
 ends; ``--legacy-pipeline`` runs SB3's own loop, same math), with the training reward of
 :func:`train.envs.training_config` and a tree-density curriculum; the periodic validations
 (:mod:`train.validation`) fly the *default* env (``preset="default"``, default reward) on
-the validation seeds (:data:`uav_nav_gym.seeding.VALIDATION`).
+the validation seeds (:data:`uav_nav_gym.seeding.VALIDATION`). With ``world="3d"``
+(``--world 3d``, the ``forest3d`` preset) all of it runs in the 3D world: the
+``forest3d`` env preset batched by ``BatchedVecEnv``'s 3D step, the extractor's 3D
+encoding (:mod:`planners.ppo.features3d`), the curriculum on the 3D forest's trunk
+density and the validation on :data:`train.validation.VALIDATION_CELLS_3D` (the same
+validation seeds).
 
 Examples::
 
@@ -43,13 +49,18 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.utils import set_random_seed
 
 from train.callbacks import DensityCurriculumCallback, HeldOutEvalCallback
-from train.envs import make_training_vec_env, training_config
-from train.hyperparameters import PRESET_NAMES, VEC_ENV_KINDS, PpoHyperparameters, preset
+from train.envs import make_training_vec_env, training_config, world_base_config
+from train.hyperparameters import (
+    PRESET_NAMES,
+    VEC_ENV_KINDS,
+    WORLDS,
+    PpoHyperparameters,
+    preset,
+)
 from train.model import algorithm, build_model, load_warm_start
 from train.rollout import EncodedPPO
-from train.validation import validation_seeds
+from train.validation import validation_cells, validation_seeds
 from uav_nav_gym.config import EnvConfig
-from uav_nav_gym.config import preset as env_preset
 
 LOGGER = logging.getLogger(__name__)
 
@@ -82,7 +93,12 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(hp.torch_threads)
     set_random_seed(hp.seed)
-    base = base_config if base_config is not None else env_preset("default")
+    base = base_config if base_config is not None else world_base_config(hp)
+    if (base.forest3d is not None) != (hp.world == "3d"):
+        raise ValueError(
+            f"world={hp.world!r} but the base config flies the "
+            f"{'3D' if base.forest3d is not None else '2D'} world: pass --world to match it."
+        )
     config = training_config(hp, base)
     vec_env = make_training_vec_env(hp, config)
     tb_dir = str(out_dir / "tb") if tensorboard else None
@@ -104,7 +120,13 @@ def train(
     remaining = max(0, hp.total_timesteps - already)
 
     callbacks: list[BaseCallback] = [DensityCurriculumCallback(hp)]
-    evaluator = HeldOutEvalCallback(base, validation_seeds(hp.eval_episodes), hp.eval_freq, out_dir)
+    evaluator = HeldOutEvalCallback(
+        base,
+        validation_seeds(hp.eval_episodes),
+        hp.eval_freq,
+        out_dir,
+        cells=validation_cells(hp.world),
+    )
     callbacks.append(evaluator)
     callbacks.append(
         CheckpointCallback(
@@ -173,6 +195,11 @@ def _parser() -> argparse.ArgumentParser:
         "--update-threads",
         type=int,
         help="torch threads in the PPO update (default 1; 2 only on an idle machine)",
+    )
+    parser.add_argument(
+        "--world",
+        choices=WORLDS,
+        help="2d: UAVForest-v0 (default); 3d: UAVForest3D-v0 (the forest3d preset sets it)",
     )
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     parser.add_argument("--resume", type=Path, help="checkpoint .zip to continue from")
@@ -245,6 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "caps_spare_velocity": True if args.caps_spare_velocity else None,
         "robust_training": True if args.robust_training else None,
         "learning_rate": args.learning_rate,
+        "world": args.world,
     }
     try:
         hp = preset(args.preset).replace(**{k: v for k, v in overrides.items() if v is not None})

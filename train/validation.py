@@ -52,6 +52,20 @@ VALIDATION_CELLS: tuple[Cell, ...] = tuple(
     for speed in (1.0, 2.0, 3.0)
 )
 """The validation grid: tree density [trees/m^2] x commanded speed [m/s], density-major."""
+VALIDATION_CELLS_3D: tuple[Cell, ...] = tuple(
+    Cell("forest3d", target_speed=speed, density=density, named_axes=True)
+    for density in (0.06, 0.11)
+    for speed in (1.0, 2.0)
+)
+"""The 3D world's validation grid (``forest3d`` preset, its clutter 0.9): trunks per m^2
+(half the preset's, and the preset's 0.11) x commanded speed [m/s], density-major."""
+
+
+def validation_cells(world: str) -> tuple[Cell, ...]:
+    """The validation grid of a training ``world`` (``"2d"`` or ``"3d"``)."""
+    return VALIDATION_CELLS_3D if world == "3d" else VALIDATION_CELLS
+
+
 PARALLEL = 12
 """Envs flown in lockstep."""
 

@@ -31,13 +31,17 @@ also stores the encodings, see ``train/buffers.py``).
 
 **Networks**: a two-layer MLP on the azimuth profile and a one-layer MLP on the state;
 the output is their concatenation, ``(B, lidar_features + state_features)``.
+
+**The 3D world** (``UAVForest3D-v0``): ``encoding="3d"`` swaps the lidar part for
+:mod:`planners.ppo.features3d`'s (closeness per azimuth sector x height band, and the gap
+to the surface below); the state part and the networks are this module's.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -92,8 +96,7 @@ def _encode_kernel(
 ) -> None:
     """The encoding of a batch (:meth:`ObservationEncoder.encode`) into ``out``."""
     channels, max_range = settings.channels, settings.max_range
-    ground_margin, speed_input = settings.ground_margin, settings.speed_input
-    volume_centre, volume_half = settings.volume_centre, settings.volume_half
+    ground_margin = settings.ground_margin
     batch, rays = hits.shape
     bins = rays // channels
     far2 = max_range * max_range
@@ -119,31 +122,53 @@ def _encode_kernel(
                 nearest2[k] = range2
         for k in range(bins):
             out[b, k] = min(max(1.0 - math.sqrt(nearest2[k]) / max_range, 0.0), 1.0)
+        encode_state(b, position, velocity, attitude, goal, target_speed, settings, out[b, bins:])
 
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        cos, sin = math.cos(yaw), math.sin(yaw)
-        ox = goal[b, 0] - position[b, 0]
-        oy = goal[b, 1] - position[b, 1]
-        oz = goal[b, 2] - position[b, 2]
-        fx, fy = cos * ox + sin * oy, -sin * ox + cos * oy
-        distance = math.sqrt(fx * fx + fy * fy + oz * oz)
-        inverse = 1.0 / max(distance, 1e-6)
-        vx, vy, vz = velocity[b, 0], velocity[b, 1], velocity[b, 2]
-        row = out[b, bins:]
-        row[0], row[1], row[2] = fx * inverse, fy * inverse, oz * inverse
-        row[3] = min(distance / GOAL_DISTANCE_SCALE, 1.0)
-        row[4] = cos * vx + sin * vy
-        row[5] = -sin * vx + cos * vy
-        row[6] = vz
-        for j in range(4, 7):
-            row[j] = min(max(row[j] / VELOCITY_SCALE, -VELOCITY_CLIP), VELOCITY_CLIP)
-        row[7], row[8], row[9] = up0, up1, up2
-        for j in range(3):
-            scaled = (position[b, j] - volume_centre[j]) / volume_half[j]
-            row[10 + j] = min(max(scaled, -VOLUME_CLIP), VOLUME_CLIP)
-        row[13], row[14] = cos, sin
-        if speed_input:
-            row[15] = target_speed[b, 0] / VELOCITY_SCALE
+
+@njit(cache=True)
+def encode_state(
+    b: int,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    attitude: np.ndarray,
+    goal: np.ndarray,
+    target_speed: np.ndarray,
+    settings: Any,
+    row: np.ndarray,
+) -> None:
+    """The state part of sample ``b`` (module docstring: 15 numbers, 16 with the speed)
+    written into ``row``; shared by the 2D and 3D encodings
+    (:mod:`planners.ppo.features3d`). ``settings`` has the fields ``speed_input``,
+    ``volume_centre`` and ``volume_half`` of :class:`EncoderSettings`."""
+    speed_input = settings.speed_input
+    volume_centre, volume_half = settings.volume_centre, settings.volume_half
+    w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
+    up0 = 2.0 * (x * z - w * y)
+    up1 = 2.0 * (y * z + w * x)
+    up2 = 1.0 - 2.0 * (x * x + y * y)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    ox = goal[b, 0] - position[b, 0]
+    oy = goal[b, 1] - position[b, 1]
+    oz = goal[b, 2] - position[b, 2]
+    fx, fy = cos * ox + sin * oy, -sin * ox + cos * oy
+    distance = math.sqrt(fx * fx + fy * fy + oz * oz)
+    inverse = 1.0 / max(distance, 1e-6)
+    vx, vy, vz = velocity[b, 0], velocity[b, 1], velocity[b, 2]
+    row[0], row[1], row[2] = fx * inverse, fy * inverse, oz * inverse
+    row[3] = min(distance / GOAL_DISTANCE_SCALE, 1.0)
+    row[4] = cos * vx + sin * vy
+    row[5] = -sin * vx + cos * vy
+    row[6] = vz
+    for j in range(4, 7):
+        row[j] = min(max(row[j] / VELOCITY_SCALE, -VELOCITY_CLIP), VELOCITY_CLIP)
+    row[7], row[8], row[9] = up0, up1, up2
+    for j in range(3):
+        scaled = (position[b, j] - volume_centre[j]) / volume_half[j]
+        row[10 + j] = min(max(scaled, -VOLUME_CLIP), VOLUME_CLIP)
+    row[13], row[14] = cos, sin
+    if speed_input:
+        row[15] = target_speed[b, 0] / VELOCITY_SCALE
 
 
 class ObservationEncoder:
@@ -157,7 +182,8 @@ class ObservationEncoder:
 
     Attributes:
         speed_input: the space has ``target_speed``, so the encoding ends with it.
-        size: ``azimuth_bins + 15 (+ 1 with speed_input)``.
+        lidar_size: the lidar part's length (``azimuth_bins``).
+        size: ``lidar_size + 15 (+ 1 with speed_input)``.
 
     Raises:
         ValueError: if ``channels`` does not divide the ray count.
@@ -172,9 +198,10 @@ class ObservationEncoder:
             )
         self.channels = channels
         self.azimuth_bins = num_rays // channels
+        self.lidar_size = self.azimuth_bins  # the lidar part's length, then the state
         self.speed_input = "target_speed" in observation_space.spaces
         self.state_size = STATE_INPUTS + int(self.speed_input)
-        self.size = self.azimuth_bins + self.state_size
+        self.size = self.lidar_size + self.state_size
         self.max_range = float(observation_space["points"].high.max())
         self.ground_margin = float(ground_margin)
         # The goal Box is the flight volume (see the env card), so it normalises position.
@@ -199,23 +226,51 @@ class ObservationEncoder:
                 ``position``/``velocity``/``goal`` (B, 3) world frame, ``attitude`` (B, 4),
                 and with ``speed_input`` ``target_speed`` (B, 1) [m/s].
         """
-        arrays = [
-            np.ascontiguousarray(observations[key], dtype=np.float32)
-            for key in ("points", "hits", "position", "velocity", "attitude", "goal")
-        ]
-        batch = arrays[1].shape[0]
-        if self.speed_input:
-            speed = np.ascontiguousarray(observations["target_speed"], dtype=np.float32)
-        else:
-            speed = np.zeros((batch, 1), dtype=np.float32)
-        out = np.empty((batch, self.size), dtype=np.float32)
-        _encode_kernel(
-            *arrays,
-            speed.reshape(batch, 1),
-            self.settings,
-            out,
-        )
-        return out
+        return encode_batch(_encode_kernel, observations, self.settings, self.size)
+
+
+def encode_batch(
+    kernel: Any, observations: Mapping[str, np.ndarray], settings: Any, size: int
+) -> np.ndarray:
+    """(B, size) float32: ``kernel`` (:func:`_encode_kernel` or the 3D one) run on the
+    batch's arrays as float32, the commanded speed zeros when ``settings.speed_input`` is
+    off (the kernel then does not read it)."""
+    arrays = [
+        np.ascontiguousarray(observations[key], dtype=np.float32)
+        for key in ("points", "hits", "position", "velocity", "attitude", "goal")
+    ]
+    batch = arrays[1].shape[0]
+    if settings.speed_input:
+        speed = np.ascontiguousarray(observations["target_speed"], dtype=np.float32)
+    else:
+        speed = np.zeros((batch, 1), dtype=np.float32)
+    out = np.empty((batch, size), dtype=np.float32)
+    kernel(*arrays, speed.reshape(batch, 1), settings, out)
+    return out
+
+
+Encoding = Literal["2d", "3d"]
+ENCODINGS: tuple[str, ...] = ("2d", "3d")
+
+
+def make_encoder(
+    observation_space: spaces.Dict, channels: int, ground_margin: float, encoding: str = "2d"
+) -> Any:
+    """The encoder of ``encoding``: ``"2d"`` this module's :class:`ObservationEncoder`
+    (the azimuth profile), ``"3d"`` :class:`planners.ppo.features3d.ObservationEncoder3D`
+    (closeness per azimuth sector x height band, and the gap to the surface below).
+
+    Raises:
+        ValueError: an unknown ``encoding``.
+    """
+    if encoding == "2d":
+        return ObservationEncoder(observation_space, channels, ground_margin)
+    if encoding == "3d":
+        # Deferred: features3d builds on this module (its state part, its constants).
+        from planners.ppo.features3d import ObservationEncoder3D
+
+        return ObservationEncoder3D(observation_space, channels)
+    raise ValueError(f"encoding={encoding!r} is invalid: expected one of {ENCODINGS}.")
 
 
 class LidarGoalExtractor(BaseFeaturesExtractor):
@@ -228,7 +283,11 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
         lidar_features, state_features: widths of the two branches' outputs.
         elevation_fov: the lidar's half vertical field of view [rad] (spec.lidar); kept
             in the saved kwargs so a model can be checked against a spec.
-        ground_margin: returns whose world height is below this are the ground [m].
+        ground_margin: returns whose world height is below this are the ground [m] (the
+            2D encoding's; the 3D one keeps the terrain, a surface to collide with).
+        encoding: ``"2d"`` (the azimuth profile, the shipped 2D model's) or ``"3d"``
+            (:mod:`planners.ppo.features3d`, the 3D world's model); see
+            :func:`make_encoder`. Kept in the saved kwargs, so a model knows its world.
     """
 
     def __init__(
@@ -239,15 +298,18 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
         state_features: int = 64,
         elevation_fov: float = math.radians(15.0),
         ground_margin: float = GROUND_MARGIN,
+        encoding: str = "2d",
     ) -> None:
         super().__init__(observation_space, features_dim=lidar_features + state_features)
-        self.encoder = ObservationEncoder(observation_space, channels, ground_margin)
+        self.encoder = make_encoder(observation_space, channels, ground_margin, encoding)
+        self.encoding = encoding
         self.azimuth_bins = self.encoder.azimuth_bins
+        self.lidar_size = self.encoder.lidar_size
         self.elevation_fov = elevation_fov
         # An MLP, not a circular CNN: on one CPU thread a 1D conv's backward pass costs
         # about ten times as much per sample, and the profile is only 90 numbers.
         self.lidar_net = nn.Sequential(
-            nn.Linear(self.azimuth_bins, 2 * lidar_features),
+            nn.Linear(self.lidar_size, 2 * lidar_features),
             nn.ReLU(),
             nn.Linear(2 * lidar_features, lidar_features),
             nn.ReLU(),
@@ -265,7 +327,7 @@ class LidarGoalExtractor(BaseFeaturesExtractor):
     def forward_encoded(self, encoded: torch.Tensor) -> torch.Tensor:
         """Features of an already encoded batch (B, encoder.size)."""
         encoded = encoded.to(self.lidar_net[0].weight.device)
-        profile, state = encoded[:, : self.azimuth_bins], encoded[:, self.azimuth_bins :]
+        profile, state = encoded[:, : self.lidar_size], encoded[:, self.lidar_size :]
         return torch.cat([self.lidar_net(profile), self.state_net(state)], dim=1)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
