@@ -36,14 +36,19 @@ PILOTS_3D: dict[str, tuple[str, dict[str, Any]]] = {
     "mpc_columns": ("mpc", {"planning": "columns"}),
     "apf": ("apf", {"repulsion": "sectors", "influence_distance": 0.8}),
     "apf_rings": ("apf", {}),
+    "ppo": ("ppo", {}),
 }
 """How the 3D world's cells build these names: (registered planner, options). ``mpc`` is
 the MPC in its 3D planning mode, ``mpc_columns`` the same MPC in the column mode it flies
 ``UAVForest-v0`` with, ``apf`` the APF with its 3D settings (each azimuth sector's nearest
 return pushes once, from 0.8 m; chosen on tuning seeds 1000-1007, docs/pilots.md) and
-``apf_rings`` the APF as tuned for ``UAVForest-v0``. Any other registered name is built as
+``apf_rings`` the APF as tuned for ``UAVForest-v0``, ``ppo`` the PPO, which picks the model
+trained on ``UAVForest3D-v0`` for the 3D lidar (``planners/ppo/models/ppo_uavforest3d.zip``,
+:func:`planners.ppo.policy.default_model`). Any other registered name is built as
 in 2D; the ``oracle`` of a 3D cell is :class:`~evaluation.measurement.oracle3d.OraclePilot3D`."""
-ONLY_3D_PILOTS: tuple[str, ...] = tuple(n for n in PILOTS_3D if n not in ("mpc", "apf"))
+ONLY_3D_PILOTS: tuple[str, ...] = tuple(
+    name for name, (planner, _) in PILOTS_3D.items() if name != planner
+)
 """Names that exist only in the 3D world's cells (variants of a registered planner)."""
 
 

@@ -127,9 +127,10 @@ SUITES: dict[str, Suite] = {
     ),
     "forest3d": Suite(
         "forest3d",
-        "UAVForest3D-v0: MPC (3D and column mode), APF and the privileged oracle at 1 and "
-        "2 m/s x 0.06, 0.11 trunks/m^2 x 0.3, 0.9 share of 3D obstacles, 10 seeds a cell",
-        planners=("mpc", "mpc_columns", "apf", "oracle"),
+        "UAVForest3D-v0: MPC (3D and column mode), APF, PPO (its 3D model) and the "
+        "privileged oracle at 1 and 2 m/s x 0.06, 0.11 trunks/m^2 x 0.3, 0.9 share of 3D "
+        "obstacles, 10 seeds a cell",
+        planners=("mpc", "mpc_columns", "apf", "ppo", "oracle"),
         presets=("forest3d",),
         speeds=(1.0, 2.0),
         densities=(0.06, 0.11),
@@ -137,8 +138,8 @@ SUITES: dict[str, Suite] = {
         episodes=10,
         named_axes=True,
         notes=(
-            "PPO is not flown: it has no model trained on UAVForest3D-v0 yet (its models "
-            "see the 2D world's lidar).",
+            "PPO flies its model trained on UAVForest3D-v0 (planners/ppo/models/"
+            "ppo_uavforest3d.zip, the 3D encoding of planners/ppo/features3d.py).",
         ),
     ),
 }

@@ -16,13 +16,15 @@ from stable_baselines3 import PPO
 
 from evaluation.cells import Cell
 from planners.base import make_policy
-from planners.ppo.policy import PpoPolicy, load_model
+from planners.ppo import policy as ppo_policy
+from planners.ppo.policy import PpoPolicy, default_model, load_model
 from train.envs import DensityCurriculum, make_training_vec_env, training_config
 from train.hyperparameters import PpoHyperparameters, preset
 from train.model import build_model
 from train.ppo import train
 from train.validation import validate
 from uav_nav_gym.config import EnvConfig, LidarConfig
+from uav_nav_gym.config import preset as env_preset
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.seeding import VALIDATION
 from uav_nav_gym.spec import VehicleSpec
@@ -260,3 +262,42 @@ def test_the_model_card_lists_every_stage_the_model_descends_from(tmp_path):
     chain = training_chain(third)
     assert [stage["command"] for stage in chain] == ["train first", "train second", "train third"]
     assert training_chain(tmp_path / "missing") == []
+
+
+SPEC_3D = VehicleSpec.from_config(env_preset("forest3d"))
+
+
+def test_the_pilot_picks_the_shipped_model_of_its_world(spec):
+    assert PpoPolicy(spec).model_path == ppo_policy.DEFAULT_MODEL
+    assert default_model(spec) == ppo_policy.DEFAULT_MODEL
+    pilot = PpoPolicy(SPEC_3D)
+    assert pilot.model_path == ppo_policy.DEFAULT_MODEL_3D
+    extractor = pilot.model.policy_kwargs["features_extractor_kwargs"]
+    assert extractor["encoding"] == "3d" and extractor["channels"] == 32
+    env = UAVForestEnv(preset="forest3d")
+    obs, _ = env.reset(seed=VALIDATION.start)
+    for _ in range(5):
+        action = pilot.act(obs)
+        assert action.shape == (4,) and np.all(np.isfinite(action))
+        obs, *_ = env.step(action)
+
+
+def test_an_explicit_2d_model_on_the_3d_lidar_is_refused_with_what_it_expects():
+    with pytest.raises(
+        ValueError,
+        match=r"ppo_uavforest\.zip: observation 'points' has shape \(1440, 3\), but this "
+        r"vehicle spec implies \(2880, 3\) \(lidar 32 channels x 90 bins.*python -m train\.ppo",
+    ):
+        PpoPolicy(SPEC_3D, model=ppo_policy.DEFAULT_MODEL)
+    # ... and the 3D model on the 2D lidar likewise.
+    with pytest.raises(ValueError, match=r"'points' has shape \(2880, 3\).*\(1440, 3\)"):
+        PpoPolicy(VehicleSpec.from_config(EnvConfig()), model=ppo_policy.DEFAULT_MODEL_3D)
+
+
+def test_a_spec_no_shipped_model_fits_names_both_and_the_fix():
+    config = dataclasses.replace(EnvConfig(), lidar=LidarConfig(channels=8, azimuth_bins=45))
+    with pytest.raises(ValueError, match=r"no shipped PPO model fits.*8 channels x 45 bins") as e:
+        PpoPolicy(VehicleSpec.from_config(config))
+    message = str(e.value)
+    assert "ppo_uavforest.zip" in message and "ppo_uavforest3d.zip" in message
+    assert "--world 3d" in message and "model=PATH" in message

@@ -10,7 +10,9 @@ interval, the other outcomes' rates, the mean absolute speed error and the fligh
 over the successful episodes. ``--ship RUN_DIR`` additionally copies the model to
 ``planners/ppo/models/ppo_uavforest.zip`` and writes ``planners/ppo/models/ppo_uavforest.json``
 with the run's training command, steps, seed and wall time (from ``RUN_DIR/summary.json``)
-and the test just measured.
+and the test just measured. With ``--preset forest3d`` the test flies ``UAVForest3D-v0``'s
+forests (the same test seeds) and ``--ship`` writes the 3D world's model,
+``planners/ppo/models/ppo_uavforest3d.zip`` and its ``.json``.
 """
 
 from __future__ import annotations
@@ -29,11 +31,11 @@ import torch
 from tqdm import tqdm
 
 from evaluation.cells import Cell
-from planners.ppo.policy import DEFAULT_MODEL, load_model
+from planners.ppo.policy import DEFAULT_MODEL, DEFAULT_MODEL_3D, load_model
 from train.envs import training_config
 from train.hyperparameters import PpoHyperparameters
 from train.validation import validate
-from uav_nav_gym.config import PRESET_NAMES, EnvConfig
+from uav_nav_gym.config import PRESET_NAMES, PRESET_NAMES_3D, EnvConfig
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.seeding import DEVELOPMENT_TEST
 
@@ -130,8 +132,8 @@ def training_env_card(hyperparameters: dict[str, Any]) -> dict[str, Any]:
     hp = PpoHyperparameters(**{k: v for k, v in hyperparameters.items() if k in known})
     config = training_config(hp)
     return {
-        "env": "UAVForest-v0",
-        "preset": "default",
+        "env": "UAVForest3D-v0" if hp.world == "3d" else "UAVForest-v0",
+        "preset": "forest3d" if hp.world == "3d" else "default",
         "reward": dataclasses.asdict(config.reward),
         "target_speed": list(config.target_speed_range),
         "density_curriculum": {
@@ -174,16 +176,20 @@ def _robustness_card(config: EnvConfig) -> dict[str, Any]:
     return json.loads(json.dumps(options))
 
 
-def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:
-    """Copy ``model`` to the shipped location and write its card; returns the card's path."""
+def ship(
+    model: Path, run_dir: Path, evaluation: dict[str, Any], destination: Path = DEFAULT_MODEL
+) -> Path:
+    """Copy ``model`` to the shipped location ``destination`` (the 2D world's model, or
+    :data:`planners.ppo.policy.DEFAULT_MODEL_3D`) and write its card; returns the card's
+    path."""
     summary = json.loads((run_dir / "summary.json").read_text())
-    DEFAULT_MODEL.parent.mkdir(parents=True, exist_ok=True)
-    if model.resolve() != DEFAULT_MODEL.resolve():
-        shutil.copyfile(model, DEFAULT_MODEL)
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    if model.resolve() != destination.resolve():
+        shutil.copyfile(model, destination)
     selection_file = run_dir / "selection.json"
     selection = json.loads(selection_file.read_text()) if selection_file.is_file() else None
     card = {
-        "model": DEFAULT_MODEL.name,
+        "model": destination.name,
         "source": str(model),
         "training_command": summary["command"],
         "timesteps_trained": summary["timesteps"],
@@ -203,7 +209,7 @@ def ship(model: Path, run_dir: Path, evaluation: dict[str, Any]) -> Path:
         "held_out_test": evaluation,
         "torch_version": torch.__version__,
     }
-    path = DEFAULT_MODEL.with_suffix(".json")
+    path = destination.with_suffix(".json")
     path.write_text(json.dumps(card, indent=2) + "\n")
     return path
 
@@ -212,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train.evaluate_ppo", description=__doc__)
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="model .zip")
     parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--preset", choices=PRESET_NAMES, default="default")
+    parser.add_argument("--preset", choices=PRESET_NAMES + PRESET_NAMES_3D, default="default")
     parser.add_argument(
         "--seed-offset", type=int, default=DEVELOPMENT_TEST.start, help="first seed"
     )
@@ -232,10 +238,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     for key in REPORTED:
         print(f"{key:<40} {result[key]}")
     if args.ship is not None:
-        if args.preset != "default":
-            print("error: --ship requires the evaluation on --preset default", file=sys.stderr)
+        if args.preset not in ("default", "forest3d"):
+            print(
+                "error: --ship requires the evaluation on --preset default (the 2D model) "
+                "or forest3d (the 3D model)",
+                file=sys.stderr,
+            )
             return 2
-        print(f"wrote {ship(args.model, args.ship, result)}")
+        destination = DEFAULT_MODEL_3D if args.preset == "forest3d" else DEFAULT_MODEL
+        print(f"wrote {ship(args.model, args.ship, result, destination)}")
     return 0
 
 

@@ -9,7 +9,8 @@ commanded speeds 1, 2, 3 m/s), prints a table and copies the winner (highest poo
 success, then smallest mean absolute speed error, then the model trained longest) to
 ``RUN_DIR/selected_model.zip``. The test seeds (:data:`uav_nav_gym.seeding.DEVELOPMENT_TEST`,
 :mod:`train.evaluate_ppo`) stay untouched until the winner is chosen, so the reported
-test figure is not inflated by the selection.
+test figure is not inflated by the selection. A model of the 3D world (its extractor's
+``encoding`` is ``"3d"``) is flown on :data:`train.validation.VALIDATION_CELLS_3D` instead.
 """
 
 from __future__ import annotations
@@ -23,7 +24,13 @@ from pathlib import Path
 import torch
 from stable_baselines3 import PPO
 
-from train.validation import VALIDATION_CELLS, validate, validation_seeds
+from train.validation import validate, validation_cells, validation_seeds
+
+
+def model_world(model: PPO) -> str:
+    """``"3d"`` for a model of the 3D world (its extractor's encoding), else ``"2d"``."""
+    extractor = model.policy_kwargs.get("features_extractor_kwargs") or {}
+    return "3d" if extractor.get("encoding") == "3d" else "2d"
 
 
 def candidates(run_dir: Path, last: int) -> list[Path]:
@@ -48,9 +55,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(1)  # small batched forwards; a second thread only contends
     seeds = validation_seeds(args.episodes)
     rows = []
+    cells = ()
     for path in candidates(args.run_dir, args.last):
         model = PPO.load(path, device="cpu")
-        validation = validate(model, seeds)
+        cells = validation_cells(model_world(model))
+        validation = validate(model, seeds, cells)
         result = validation.pooled
         rows.append(
             (path, model.num_timesteps, result.success_rate, result.speed_error, validation)
@@ -84,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "validation_cells": {
             cell.name: result.success_rate for cell, result in winner[4].cells.items()
         },
-        "validation_seeds": f"{seeds[0]}..{seeds[-1]} in each of {len(VALIDATION_CELLS)} cells",
+        "validation_seeds": f"{seeds[0]}..{seeds[-1]} in each of {len(cells)} cells",
         "candidates": {row[0].name: [row[2], row[3]] for row in rows},
     }
     (args.run_dir / "selection.json").write_text(json.dumps(record, indent=2) + "\n")

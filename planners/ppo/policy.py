@@ -1,9 +1,12 @@
 """The PPO pilot: a stable-baselines3 PPO model trained by ``python -m train.ppo``.
 
-By default it loads the shipped model ``planners/ppo/models/ppo_uavforest.zip`` (how it was
-trained and how well it flies: ``planners/ppo/models/ppo_uavforest.json``). The network acts on
-the raw observation; its preprocessing lives in
-:class:`planners.ppo.features.LidarGoalExtractor`, stored inside the model.
+By default it loads the shipped model that fits the vehicle spec it is given
+(:func:`default_model`): ``planners/ppo/models/ppo_uavforest.zip`` for ``UAVForest-v0``'s
+lidar, ``planners/ppo/models/ppo_uavforest3d.zip`` for ``UAVForest3D-v0``'s (32 x 90 beams,
++-30 degrees, 5 m); how each was trained and how well it flies: the ``.json`` card beside
+it. The network acts on the raw observation; its preprocessing lives in
+:class:`planners.ppo.features.LidarGoalExtractor` (the 3D model's with ``encoding="3d"``,
+:mod:`planners.ppo.features3d`), stored inside the model.
 
 Loading is on CPU, and the model's spaces are checked against the ones the
 :class:`~uav_nav_gym.spec.VehicleSpec` implies (lidar rays, range, flight volume), so a
@@ -25,11 +28,16 @@ import torch
 from gymnasium import spaces
 
 from planners.base import Observation
+from uav_nav_gym.config import LIDAR_3D
 from uav_nav_gym.spec import VehicleSpec
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "ppo_uavforest.zip"
+"""The shipped model of ``UAVForest-v0`` (the 2D world's 16 x 90-beam lidar)."""
+DEFAULT_MODEL_3D = DEFAULT_MODEL.with_name("ppo_uavforest3d.zip")
+"""The shipped model of ``UAVForest3D-v0`` (its 32 x 90-beam lidar, the 3D encoding)."""
+SHIPPED_MODELS: tuple[Path, ...] = (DEFAULT_MODEL, DEFAULT_MODEL_3D)
 OBSERVATION_KEYS: tuple[str, ...] = (
     "points",
     "hits",
@@ -256,12 +264,48 @@ def _read_model(path: Path) -> Any:
     return model
 
 
+def default_model(spec: VehicleSpec) -> Path:
+    """The shipped model that fits ``spec`` (:func:`check_spaces`): the 3D world's when the
+    spec's lidar has the 3D lidar's rings and field, otherwise the 2D world's, tried in
+    that order of preference and the other next.
+
+    Raises:
+        ValueError: no shipped model fits; the message says what each expects and how to
+            fly this spec (train a model for it, pass ``model=PATH``).
+    """
+    lidar = spec.lidar
+    looks_3d = lidar.channels == LIDAR_3D.channels and math.isclose(
+        lidar.elevation_fov, LIDAR_3D.elevation_fov, rel_tol=1e-6
+    )
+    order = (DEFAULT_MODEL_3D, DEFAULT_MODEL) if looks_3d else SHIPPED_MODELS
+    reasons = []
+    for path in order:
+        if not path.is_file():
+            reasons.append(f"{path.name}: not installed")
+            continue
+        try:
+            load_model(path, spec)
+        except ValueError as error:
+            reasons.append(str(error))
+            continue
+        return path
+    raise ValueError(
+        f"no shipped PPO model fits this vehicle spec (lidar {lidar.channels} channels x "
+        f"{lidar.azimuth_bins} bins over +-{math.degrees(lidar.elevation_fov):g} degrees, "
+        f"{lidar.max_range:g} m): " + " | ".join(reasons) + ". Train one for it "
+        "(`python -m train.ppo`, `--world 3d` for UAVForest3D-v0) and pass model=PATH."
+    )
+
+
 class PpoPolicy:
     """The PPO pilot (see the module docstring).
 
     Args:
         spec: the vehicle the model must fit.
-        model: path to a ``.zip`` from ``python -m train.ppo``; None = the shipped model.
+        model: path to a ``.zip`` from ``python -m train.ppo``; None = the shipped model
+            that fits ``spec`` (:func:`default_model`: the 2D or the 3D world's). An
+            explicit model that does not fit ``spec`` (the 2D model on the 3D lidar, say)
+            is refused with a ``ValueError`` saying what it expects.
         deterministic: act with the Gaussian's mean (True, the evaluated behaviour) or
             sample from it (False; ``reset(seed)`` then seeds torch's global generator so
             a seeded episode is reproducible).
@@ -274,7 +318,7 @@ class PpoPolicy:
         self, spec: VehicleSpec, model: str | Path | None = None, deterministic: bool = True
     ) -> None:
         self.spec = spec
-        self.model_path = Path(model) if model is not None else DEFAULT_MODEL
+        self.model_path = Path(model) if model is not None else default_model(spec)
         self.deterministic = bool(deterministic)
         # Shared with every other PpoPolicy of this process on the same file (read-only).
         self.model = load_model(self.model_path, spec)
