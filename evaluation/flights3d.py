@@ -13,7 +13,9 @@ Pilots: those of :data:`evaluation.plan.PILOTS_3D`, the suite's: ``mpc`` (the MP
 3D planning mode, ``planning="3d"``), ``mpc_columns`` (the same MPC in the column mode it
 flies ``UAVForest-v0`` with), ``apf`` (the APF with its 3D settings: each azimuth sector's
 nearest return pushes once, ``repulsion="sectors"``, from 0.8 m; chosen on tuning seeds
-1000-1007, docs/pilots.md) and ``apf_rings`` (the APF as tuned for ``UAVForest-v0``).
+1000-1007, docs/pilots.md), ``apf_rings`` (the APF as tuned for ``UAVForest-v0``) and
+``ppo`` (the PPO with its model trained on ``UAVForest3D-v0``,
+``planners/ppo/models/ppo_uavforest3d.zip``).
 
 Run: python -m evaluation.flights3d --pilots mpc,mpc_columns,apf --seeds 1000-1009
      [--speed 1] [--out runs/flights3d]

@@ -29,7 +29,7 @@ def test_the_summary_counts_and_intervals_are_scipys() -> None:
 
 def test_bad_arguments_say_what_was_expected() -> None:
     with pytest.raises(SystemExit, match="expected some of"):
-        flights3d.main(["--pilots", "ppo"])
+        flights3d.main(["--pilots", "sac"])
     with pytest.raises(SystemExit, match="FIRST-LAST"):
         flights3d.main(["--seeds", "ten"])
 

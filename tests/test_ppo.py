@@ -136,7 +136,6 @@ def test_shipped_model_loads_and_acts_finitely(spec):
 
 
 def test_the_model_is_loaded_once_per_process_and_shared_read_only(tmp_path, spec):
-    from planners.ppo import policy as ppo_policy
 
     copy = tmp_path / "copy.zip"
     copy.write_bytes(ppo_policy.DEFAULT_MODEL.read_bytes())

@@ -229,11 +229,12 @@ PRESETS: dict[str, PpoHyperparameters] = {
     "short": PpoHyperparameters(total_timesteps=500_000, eval_freq=100_000, eval_episodes=20),
     # The 3D world's model (planners/ppo/models/ppo_uavforest3d.zip): the full recipe on
     # UAVForest3D-v0, a trunk-density curriculum up to the forest3d preset's 0.11 and
-    # commanded speeds to 3 m/s (its validation cells fly 1 and 2 m/s). Its step budget is
-    # what fitted in an hour on one loaded core (the model card says how many).
+    # commanded speeds to 3 m/s (its validation cells fly 1 and 2 m/s). 1M steps: what
+    # fits in an hour on one shared core, where a 3D reset (its route check) costs
+    # 0.2-0.3 s and short early episodes make resets most of a step's time.
     "forest3d": PpoHyperparameters(
         world="3d",
-        total_timesteps=2_000_000,
+        total_timesteps=1_000_000,
         density_start=0.03,
         density_end=0.11,
         target_speed_high=3.0,
