@@ -73,6 +73,8 @@ def _rows(out):
         return list(csv.DictReader(handle))
 
 
+# The suite's pilots, the PPO with its 3D model among them.
+PILOTS = ("mpc", "mpc_columns", "apf", "ppo", "oracle")
 ARGV = ["--suite", "forest3d", "--densities", "0.06", "--clutters", "0.9", "--speeds", "2"]
 ARGV += ["--workers", "1", "--seed", "1000"]
 
@@ -84,7 +86,7 @@ def test_a_tiny_3d_cell_runs_end_to_end_and_resume_flies_only_what_is_missing(
     assert main([*ARGV, "--episodes", "1", "--out", str(tmp_path)]) == 0
     rows = _rows(tmp_path)
     assert [(r["planner"], r["cell"]) for r in rows] == [
-        (p, "forest3d_d0.06_c0.9_v2") for p in ("mpc", "mpc_columns", "apf", "oracle")
+        (p, "forest3d_d0.06_c0.9_v2") for p in PILOTS
     ]
     assert all(r["error"] == "" for r in rows), [r["error"] for r in rows]
     for row in rows:
@@ -97,9 +99,9 @@ def test_a_tiny_3d_cell_runs_end_to_end_and_resume_flies_only_what_is_missing(
     ci = binomtest(k, 1).proportion_ci(method="wilson")
     assert cell["oracle"]["success_rate_interval"] == pytest.approx([ci.low, ci.high])
     assert summary["privileged"] == ["oracle"]
-    assert len(summary["paired_success"]["forest3d_d0.06_c0.9_v2"]) == 6  # every pair
+    assert len(summary["paired_success"]["forest3d_d0.06_c0.9_v2"]) == 10  # every pair
     text = (tmp_path / "summary.md").read_text()
-    assert "UAVForest3D-v0" in text and "PPO is not flown" in text
+    assert "UAVForest3D-v0" in text and "ppo_uavforest3d.zip" in text
     assert "oracle (privileged)" in text and "McNemar" in text
     for name in ("forest3d_success.png", "forest3d_d0.06_c0.9_v2_scene3d.png"):
         assert (tmp_path / "figures" / name).read_bytes()[:8] == PNG
@@ -114,9 +116,8 @@ def test_a_tiny_3d_cell_runs_end_to_end_and_resume_flies_only_what_is_missing(
 
     monkeypatch.setattr("evaluation.runner.run_job", counting)
     assert main([*ARGV, "--episodes", "2", "--resume", "--no-figures", "--out", str(tmp_path)]) == 0
-    assert sorted(flown) == sorted((p, 1001, "forest3d_d0.06_c0.9_v2") for p in
-                                   ("mpc", "mpc_columns", "apf", "oracle"))  # fmt: skip
-    assert [r["seed"] for r in _rows(tmp_path)] == ["1000"] * 4 + ["1001"] * 4
+    assert sorted(flown) == sorted((p, 1001, "forest3d_d0.06_c0.9_v2") for p in PILOTS)
+    assert [r["seed"] for r in _rows(tmp_path)] == ["1000"] * 5 + ["1001"] * 5
 
 
 def test_paired_success_is_mcnemars_exact_test_on_the_discordant_forests():
