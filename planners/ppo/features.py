@@ -51,13 +51,34 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-STATE_INPUTS = 15
-# Where the yaw-frame velocity sits in the state part (after goal direction and distance).
-VELOCITY_ENTRIES = slice(4, 7)
-GOAL_DISTANCE_SCALE = 10.0  # m; distances beyond this all read as "far"
-VELOCITY_SCALE = 3.0  # m/s; about twice the cruise speed of the classical planners
-VELOCITY_CLIP = 3.0  # in VELOCITY_SCALE units
-VOLUME_CLIP = 1.5  # in half-extents of the flight volume
+from planners.ppo.features3d import ObservationEncoder3D
+from planners.ppo.state_encoding import (
+    GOAL_DISTANCE_SCALE,
+    STATE_INPUTS,
+    VELOCITY_CLIP,
+    VELOCITY_ENTRIES,
+    VELOCITY_SCALE,
+    VOLUME_CLIP,
+    encode_batch,
+    encode_state,
+)
+
+__all__ = [
+    "ENCODINGS",
+    "GOAL_DISTANCE_SCALE",
+    "GROUND_MARGIN",
+    "STATE_INPUTS",
+    "VELOCITY_CLIP",
+    "VELOCITY_ENTRIES",
+    "VELOCITY_SCALE",
+    "VOLUME_CLIP",
+    "EncoderSettings",
+    "LidarActorCriticPolicy",
+    "LidarGoalExtractor",
+    "ObservationEncoder",
+    "make_encoder",
+]
+
 GROUND_MARGIN = 0.15  # m; returns from below this world height are the ground
 
 
@@ -125,52 +146,6 @@ def _encode_kernel(
         encode_state(b, position, velocity, attitude, goal, target_speed, settings, out[b, bins:])
 
 
-@njit(cache=True)
-def encode_state(
-    b: int,
-    position: np.ndarray,
-    velocity: np.ndarray,
-    attitude: np.ndarray,
-    goal: np.ndarray,
-    target_speed: np.ndarray,
-    settings: Any,
-    row: np.ndarray,
-) -> None:
-    """The state part of sample ``b`` (module docstring: 15 numbers, 16 with the speed)
-    written into ``row``; shared by the 2D and 3D encodings
-    (:mod:`planners.ppo.features3d`). ``settings`` has the fields ``speed_input``,
-    ``volume_centre`` and ``volume_half`` of :class:`EncoderSettings`."""
-    speed_input = settings.speed_input
-    volume_centre, volume_half = settings.volume_centre, settings.volume_half
-    w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
-    up0 = 2.0 * (x * z - w * y)
-    up1 = 2.0 * (y * z + w * x)
-    up2 = 1.0 - 2.0 * (x * x + y * y)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    cos, sin = math.cos(yaw), math.sin(yaw)
-    ox = goal[b, 0] - position[b, 0]
-    oy = goal[b, 1] - position[b, 1]
-    oz = goal[b, 2] - position[b, 2]
-    fx, fy = cos * ox + sin * oy, -sin * ox + cos * oy
-    distance = math.sqrt(fx * fx + fy * fy + oz * oz)
-    inverse = 1.0 / max(distance, 1e-6)
-    vx, vy, vz = velocity[b, 0], velocity[b, 1], velocity[b, 2]
-    row[0], row[1], row[2] = fx * inverse, fy * inverse, oz * inverse
-    row[3] = min(distance / GOAL_DISTANCE_SCALE, 1.0)
-    row[4] = cos * vx + sin * vy
-    row[5] = -sin * vx + cos * vy
-    row[6] = vz
-    for j in range(4, 7):
-        row[j] = min(max(row[j] / VELOCITY_SCALE, -VELOCITY_CLIP), VELOCITY_CLIP)
-    row[7], row[8], row[9] = up0, up1, up2
-    for j in range(3):
-        scaled = (position[b, j] - volume_centre[j]) / volume_half[j]
-        row[10 + j] = min(max(scaled, -VOLUME_CLIP), VOLUME_CLIP)
-    row[13], row[14] = cos, sin
-    if speed_input:
-        row[15] = target_speed[b, 0] / VELOCITY_SCALE
-
-
 class ObservationEncoder:
     """The parameter-free encoding stage (module docstring) for one observation space.
 
@@ -229,26 +204,6 @@ class ObservationEncoder:
         return encode_batch(_encode_kernel, observations, self.settings, self.size)
 
 
-def encode_batch(
-    kernel: Any, observations: Mapping[str, np.ndarray], settings: Any, size: int
-) -> np.ndarray:
-    """(B, size) float32: ``kernel`` (:func:`_encode_kernel` or the 3D one) run on the
-    batch's arrays as float32, the commanded speed zeros when ``settings.speed_input`` is
-    off (the kernel then does not read it)."""
-    arrays = [
-        np.ascontiguousarray(observations[key], dtype=np.float32)
-        for key in ("points", "hits", "position", "velocity", "attitude", "goal")
-    ]
-    batch = arrays[1].shape[0]
-    if settings.speed_input:
-        speed = np.ascontiguousarray(observations["target_speed"], dtype=np.float32)
-    else:
-        speed = np.zeros((batch, 1), dtype=np.float32)
-    out = np.empty((batch, size), dtype=np.float32)
-    kernel(*arrays, speed.reshape(batch, 1), settings, out)
-    return out
-
-
 Encoding = Literal["2d", "3d"]
 ENCODINGS: tuple[str, ...] = ("2d", "3d")
 
@@ -266,9 +221,6 @@ def make_encoder(
     if encoding == "2d":
         return ObservationEncoder(observation_space, channels, ground_margin)
     if encoding == "3d":
-        # Deferred: features3d builds on this module (its state part, its constants).
-        from planners.ppo.features3d import ObservationEncoder3D
-
         return ObservationEncoder3D(observation_space, channels)
     raise ValueError(f"encoding={encoding!r} is invalid: expected one of {ENCODINGS}.")
 

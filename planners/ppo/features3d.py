@@ -6,7 +6,7 @@ profile and drops the flat ground: right for vertical trunks on a flat floor, bl
 branch overhead, a log under the path or a rise of the terrain. Here the lidar part
 keeps the vertical structure; the state part (goal, velocity, attitude, geofence, the
 commanded speed) and the networks are the 2D ones
-(:func:`planners.ppo.features.encode_state`, :class:`~planners.ppo.features.
+(:func:`planners.ppo.state_encoding.encode_state`, :class:`~planners.ppo.features.
 LidarGoalExtractor` with ``encoding="3d"``).
 
 **Per return** (``points`` (N, 3) body frame [m], ``hits`` (N,); beam
@@ -46,7 +46,7 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from planners.ppo.features import STATE_INPUTS, encode_batch, encode_state
+from planners.ppo.state_encoding import STATE_INPUTS, encode_batch, encode_state
 
 __all__ = [
     "BELOW_REACH",
