@@ -68,15 +68,19 @@ def reference_encoding(obs: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([profile, state])
 
 
-def _flown_observations(count: int, seed: int) -> list[dict[str, np.ndarray]]:
-    obs, _ = ENV.reset(seed=seed)
+def _flown_observations(
+    count: int, seed: int, env: UAVForestEnv = ENV
+) -> list[dict[str, np.ndarray]]:
+    """``count`` observations of ``env`` under random actions from ``reset(seed)`` (with
+    the resets' observations after episode ends); also used by test_ppo_features3d."""
+    obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     observations = [obs]
     while len(observations) < count:
-        obs, _, terminated, truncated, _ = ENV.step(rng.uniform(-0.5, 0.5, 4).astype(np.float32))
+        obs, _, terminated, truncated, _ = env.step(rng.uniform(-0.5, 0.5, 4).astype(np.float32))
         observations.append(obs)
         if terminated or truncated:
-            observations.append(ENV.reset()[0])
+            observations.append(env.reset()[0])
     return observations[:count]
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from scipy.spatial.transform import Rotation
+from test_ppo_features import _flown_observations, _stack
 
 from planners.ppo.features import GROUND_MARGIN, ObservationEncoder, make_encoder
 from planners.ppo.features3d import (
@@ -56,19 +57,7 @@ def reference_lidar(obs: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _flown(count: int, seed: int) -> list[dict[str, np.ndarray]]:
-    obs, _ = ENV.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    observations = [obs]
-    while len(observations) < count:
-        obs, _, terminated, truncated, _ = ENV.step(rng.uniform(-0.5, 0.5, 4).astype(np.float32))
-        observations.append(obs)
-        if terminated or truncated:
-            observations.append(ENV.reset()[0])
-    return observations[:count]
-
-
-def _stack(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    return {key: np.stack([o[key] for o in observations]) for key in observations[0]}
+    return _flown_observations(count, seed, ENV)
 
 
 def test_the_default_3d_lidar_gives_30_sectors_by_4_bands_and_the_gap_below():

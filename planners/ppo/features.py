@@ -61,6 +61,7 @@ from planners.ppo.state_encoding import (
     VOLUME_CLIP,
     encode_batch,
     encode_state,
+    up_in_body,
 )
 
 __all__ = [
@@ -123,10 +124,7 @@ def _encode_kernel(
     far2 = max_range * max_range
     nearest2 = np.empty(bins)
     for b in range(batch):
-        w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
-        up0 = 2.0 * (x * z - w * y)
-        up1 = 2.0 * (y * z + w * x)
-        up2 = 1.0 - 2.0 * (x * x + y * y)
+        up0, up1, up2 = up_in_body(attitude, b)
         clearance = max(position[b, 2] - ground_margin, 0.0)
         nearest2[:] = far2
         for i in range(rays):

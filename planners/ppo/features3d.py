@@ -46,7 +46,7 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from planners.ppo.state_encoding import STATE_INPUTS, encode_batch, encode_state
+from planners.ppo.state_encoding import STATE_INPUTS, encode_batch, encode_state, up_in_body
 
 __all__ = [
     "BELOW_REACH",
@@ -110,10 +110,7 @@ def _encode3d_kernel(
     reach2 = BELOW_REACH * BELOW_REACH
     nearest2 = np.empty(cells)
     for b in range(batch):
-        w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
-        up0 = 2.0 * (x * z - w * y)
-        up1 = 2.0 * (y * z + w * x)
-        up2 = 1.0 - 2.0 * (x * x + y * y)
+        up0, up1, up2 = up_in_body(attitude, b)
         nearest2[:] = far2
         below = BELOW_SCALE
         for i in range(rays):

@@ -29,6 +29,14 @@ VELOCITY_CLIP = 3.0  # in VELOCITY_SCALE units
 VOLUME_CLIP = 1.5  # in half-extents of the flight volume
 
 
+@njit(cache=True, inline="always")
+def up_in_body(attitude: np.ndarray, b: int) -> tuple[float, float, float]:
+    """World up in body components, ``up_B`` (3 floats), of sample ``b``'s ``attitude``
+    (B, 4) (w, x, y, z) world-from-body: the third row of its rotation matrix."""
+    w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
+    return 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+
+
 @njit(cache=True)
 def encode_state(
     b: int,
@@ -47,9 +55,7 @@ def encode_state(
     speed_input = settings.speed_input
     volume_centre, volume_half = settings.volume_centre, settings.volume_half
     w, x, y, z = attitude[b, 0], attitude[b, 1], attitude[b, 2], attitude[b, 3]
-    up0 = 2.0 * (x * z - w * y)
-    up1 = 2.0 * (y * z + w * x)
-    up2 = 1.0 - 2.0 * (x * x + y * y)
+    up0, up1, up2 = up_in_body(attitude, b)
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     cos, sin = math.cos(yaw), math.sin(yaw)
     ox = goal[b, 0] - position[b, 0]
