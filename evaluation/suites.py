@@ -23,8 +23,8 @@ the command line (``--preset``, ``--speeds``, ``--densities``, ``--conditions``,
   generator's difficulty knobs; 0.11 / 0.9 are its defaults) at 1 and 2 m/s, 10 seeds a
   cell, with the MPC in its 3D mode (``mpc``), the same MPC in the column mode it flies
   the 2D world with (``mpc_columns``), the APF with its 3D settings (``apf``) and the
-  privileged 3D ``oracle`` (:data:`evaluation.plan.PILOTS_3D`). PPO is not in it: it has
-  no model trained on the 3D world yet (the suite's note in summary.md says so).
+  privileged 3D ``oracle`` (:data:`evaluation.plan.PILOTS_3D`), and the PPO with its model
+  trained on the 3D world (``ppo``; the suite's note in summary.md names it).
 """
 
 from __future__ import annotations

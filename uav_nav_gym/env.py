@@ -316,8 +316,7 @@ class UAVForestEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             raise world3d.NotAvailableIn3DError(
                 "env.forest is the 2D world's forest of vertical trunks; this env flies the "
                 "3D world (UAVForest3D-v0, config.forest3d): read env.unwrapped.forest3d. "
-                "The optimal path d*, the privileged oracle and the evaluation suites read a "
-                "2D forest and are not yet available for the 3D world."
+                "The 3D world's optimal path d*, oracle and suite (forest3d) read that one."
             )
         if self._forest is None:
             raise RuntimeError("call reset() before reading the forest.")
