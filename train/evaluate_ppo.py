@@ -177,11 +177,12 @@ def _robustness_card(config: EnvConfig) -> dict[str, Any]:
 
 
 def ship(
-    model: Path, run_dir: Path, evaluation: dict[str, Any], destination: Path = DEFAULT_MODEL
+    model: Path, run_dir: Path, evaluation: dict[str, Any], destination: Path | None = None
 ) -> Path:
-    """Copy ``model`` to the shipped location ``destination`` (the 2D world's model, or
-    :data:`planners.ppo.policy.DEFAULT_MODEL_3D`) and write its card; returns the card's
-    path."""
+    """Copy ``model`` to the shipped location ``destination`` (None: the 2D world's
+    ``DEFAULT_MODEL``, read when called; or :data:`planners.ppo.policy.DEFAULT_MODEL_3D`)
+    and write its card; returns the card's path."""
+    destination = DEFAULT_MODEL if destination is None else destination
     summary = json.loads((run_dir / "summary.json").read_text())
     destination.parent.mkdir(parents=True, exist_ok=True)
     if model.resolve() != destination.resolve():
