@@ -143,6 +143,9 @@ def test_bench_env_reports_both_workloads(capsys) -> None:
     assert lines[2].split()[:2] == ["sparse", "sample"]
     # action_space.sample() flies into something within 300 steps, repeatedly.
     assert int(lines[2].split()[-2]) >= 2  # episodes, then their mean length
+    # The vectorised table: each preset, then the 3D world batched as well.
+    header = next(i for i, line in enumerate(lines) if "BatchedVecEnv steps/s" in line)
+    assert [line.split()[0] for line in lines[header + 1 : header + 3]] == ["sparse", "forest3d"]
 
 
 def test_bench_world3d_times_and_counts_the_forests(capsys) -> None:
