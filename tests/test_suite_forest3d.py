@@ -27,7 +27,7 @@ def test_the_suite_is_density_x_share_of_3d_obstacles_x_speed_in_the_3d_world():
     assert [c.name for c in cells] == [
         f"forest3d_d{d:g}_c{c:g}_v{v:g}" for d in (0.06, 0.11) for c in (0.3, 0.9) for v in (1, 2)
     ]
-    assert suite.planners == ("mpc", "mpc_columns", "apf", "oracle")
+    assert suite.planners == PILOTS
     assert any("PPO" in note for note in suite.notes)
     config = cells[3].config()
     assert config.world == "forest3d" and config.target_speed == 2.0
