@@ -19,8 +19,9 @@ every layer came out bit-identical.
 Figures (2 cores, one other job running): integrate_scan 0.34 ms median, the 0d3cf0a
 kernel 0.53 ms, per-scan ratio 0.63 (quartiles 0.61-0.66); insert_points 0.04 ms. (With
 the hits updated through a call each, 6642db5: 0.66-0.68; before the walk was written out
-in the scan's loop, 09a2ce9: 0.89-0.95.) What the update costs the MPC's whole decision, against release
-0.2 and the previous commit: ``bench_safe_speed.py --against PATH`` (docs/benchmarks.md).
+in the scan's loop, 09a2ce9: 0.89-0.95.) What the update costs the MPC's whole decision,
+against release 0.2 and the previous commit: ``bench_safe_speed.py --against PATH``
+(docs/benchmarks.md).
 
 Run: .venv/bin/python benchmarks/bench_voxel_map.py [--scans 300]
 """
