@@ -51,14 +51,7 @@ def task_measures(
         y_bounds=(low[1], high[1]),
         flight_volume=config.flight_volume,
     )
-    figures = {
-        "d_star": float(path.d_star),
-        "straight_distance": float(path.straight),
-        "tortuosity": float(path.tortuosity),
-        "narrowest_gap": float(path.narrowest_gap),
-        "traversability": float(path.traversability),
-    }
-    return figures | _scores(figures["d_star"], record, target_speed)
+    return _path_figures(path) | _scores(float(path.d_star), record, target_speed)
 
 
 def task_measures3d(
@@ -72,14 +65,19 @@ def task_measures3d(
         record, target_speed: as :func:`task_measures`.
     """
     path = _optimal_path3d(_ByContent(forest), float(config.goal_radius), config.vehicle.radius)
-    figures = {
+    return _path_figures(path) | _scores(float(path.d_star), record, target_speed)
+
+
+def _path_figures(path: Any) -> dict[str, float]:
+    """The task columns of an optimal path, 2D (``OptimalPath``) or 3D (``OptimalPath3D``):
+    d* and the straight distance [m], tortuosity, narrowest gap [m], traversability."""
+    return {
         "d_star": float(path.d_star),
         "straight_distance": float(path.straight),
         "tortuosity": float(path.tortuosity),
         "narrowest_gap": float(path.narrowest_gap),
         "traversability": float(path.traversability),
     }
-    return figures | _scores(figures["d_star"], record, target_speed)
 
 
 def _scores(d_star: float, record: Any, target_speed: float) -> dict[str, float]:
