@@ -7,12 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from evaluation.reporting.statistics import (
     PairedDifference,
     format_difference,
     mean_interval,
     paired_difference,
+    stratified_interval,
     wilson_interval,
 )
 
@@ -141,3 +143,74 @@ def test_format_difference():
     )
     diff = PairedDifference(mean=1.0, low=math.nan, high=math.nan, p_value=math.nan, n=1)
     assert format_difference("x", diff, "m") == "x: 1 m [n/a, n/a], p = n/a, n = 1"
+
+
+def _brute_stratified(columns, statistic, resamples, seed, confidence=0.95):
+    """The stratified bootstrap written out: every task's runs redrawn on their own."""
+    rng = np.random.default_rng(seed)
+    values = []
+    for _ in range(resamples):
+        drawn = np.concatenate([c[rng.integers(0, len(c), len(c))] for c in columns])
+        values.append(stats.trim_mean(drawn, 0.25) if statistic == "iqm" else drawn.mean())
+    tail = 100 * (1 - confidence) / 2
+    return np.percentile(values, [tail, 100 - tail])
+
+
+@pytest.mark.parametrize("statistic", ["mean", "iqm"])
+def test_stratified_interval_matches_a_written_out_bootstrap(statistic):
+    rng = np.random.default_rng(3)
+    columns = [rng.normal(200.0, 25.0, size=3) for _ in range(40)]
+    estimate = stratified_interval(columns, statistic)
+    low, high = _brute_stratified(columns, statistic, 4000, seed=11)
+    everything = np.concatenate(columns)
+    expected = stats.trim_mean(everything, 0.25) if statistic == "iqm" else everything.mean()
+    assert estimate.mean == pytest.approx(expected)
+    assert estimate.n == 120 and estimate.method == "stratified percentile"
+    width = high - low
+    # Two independent Monte Carlo draws of the same interval: within a tenth of its width.
+    assert estimate.low == pytest.approx(low, abs=0.1 * width)
+    assert estimate.high == pytest.approx(high, abs=0.1 * width)
+
+
+def test_stratified_interval_keeps_each_task_whole():
+    # Runs almost agree within each forest and forests differ a lot: a pooled bootstrap
+    # would mix the forests (an interval about +-0.2 wide), the stratified one redraws
+    # each forest's runs only, so only their small spread shows.
+    columns = [[0.0, 0.0, 0.03], [1.0, 1.0, 0.97]] * 10
+    estimate = stratified_interval(columns, "mean")
+    assert estimate.mean == pytest.approx(0.5)
+    assert 0.49 < estimate.low < 0.5 < estimate.high < 0.51
+    # Runs that agree everywhere: every resample is the data.
+    steady = stratified_interval([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]], "mean")
+    assert (steady.mean, steady.low, steady.high, steady.method) == (0.5, 0.5, 0.5, "constant")
+
+
+def test_stratified_interval_iqm_is_the_mean_of_the_middle_half():
+    columns = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]]
+    assert stratified_interval(columns, "iqm").mean == pytest.approx(4.5)
+    assert stratified_interval(columns, "mean").mean == pytest.approx(4.5)
+    assert stratified_interval([[1.0, 2.0, 3.0, 100.0]], "iqm").mean == pytest.approx(2.5)
+
+
+def test_stratified_interval_covers_the_true_mean():
+    rng = np.random.default_rng(5)
+    covered = 0
+    for trial in range(60):
+        columns = [rng.normal(10.0, 2.0, size=3) for _ in range(30)]
+        estimate = stratified_interval(columns, "mean", seed=trial)
+        covered += estimate.low <= 10.0 <= estimate.high
+    assert 50 <= covered <= 60  # nominal 95%: 57 expected
+
+
+def test_stratified_interval_edge_cases_and_errors():
+    assert math.isnan(stratified_interval([[], []]).mean)
+    single = stratified_interval([[3.0], []])
+    assert single.mean == 3.0 and math.isnan(single.low) and single.method == "undefined"
+    # A task with one score is kept (its value counts) but resamples to itself.
+    mixed = stratified_interval([[5.0], [1.0, 2.0, 3.0]], "mean")
+    assert mixed.mean == pytest.approx(11.0 / 4) and mixed.low < mixed.mean < mixed.high
+    assert mixed.low >= (5.0 + 3.0) / 4 and mixed.high <= (5.0 + 9.0) / 4
+    with pytest.raises(ValueError, match="non-finite"):
+        stratified_interval([[1.0, math.nan]])
+    with pytest.raises(ValueError, match="statistic"):
+        stratified_interval([[1.0, 2.0]], "median")

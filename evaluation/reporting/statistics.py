@@ -10,6 +10,11 @@
 - :func:`paired_success`: pilot A against pilot B on the success of the same forests:
   the forests only A reached the goal on, those only B did, and McNemar's exact test
   (``scipy.stats.binomtest`` on the discordant forests, two-sided).
+- :func:`stratified_interval`: an aggregate over several runs of a recipe (training
+  seeds) and several tasks (forests, cells), with the stratified bootstrap interval of
+  Agarwal et al. 2021 (``rliable``'s method): ``scipy.stats.bootstrap`` with one sample
+  per task, so each task's runs are resampled on their own; the mean or the
+  interquartile mean (``scipy.stats.trim_mean``, 25% cut at each end).
 - :func:`format_difference`: "MPC - APF motion time: -4.0 s [-4.6, -3.4], p < 1e-6,
   n = 50".
 
@@ -34,10 +39,15 @@ __all__ = [
     "mean_interval",
     "paired_difference",
     "paired_success",
+    "stratified_interval",
     "wilson_interval",
 ]
 
 BOOTSTRAP_RESAMPLES = 9999
+AGGREGATES = ("mean", "iqm")
+"""The statistics :func:`stratified_interval` computes over all scores: their mean, or
+their interquartile mean (the mean of the middle half, Agarwal et al. 2021's aggregate:
+robust to a run or a forest far out, less noisy than the median)."""
 
 
 def _check_confidence(confidence: float) -> None:
@@ -246,6 +256,100 @@ def mean_interval(values, confidence: float = 0.95, seed: int = 0) -> Estimate:
         method = "percentile"
         low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
     return Estimate(mean, low, high, n, confidence, method)
+
+
+def _aggregate(statistic: str):
+    """The vectorised ``statistic`` (one of :data:`AGGREGATES`) of all scores of several
+    samples, along their last axis."""
+
+    def aggregate(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        scores = np.concatenate(samples, axis=axis)
+        if statistic == "iqm":
+            return stats.trim_mean(scores, 0.25, axis=axis)
+        return np.mean(scores, axis=axis)
+
+    return aggregate
+
+
+def stratified_interval(
+    columns, statistic: str = "iqm", confidence: float = 0.95, seed: int = 0
+) -> Estimate:
+    """An aggregate of a recipe's scores over runs and tasks with its stratified bootstrap
+    interval (Agarwal et al. 2021, "Deep Reinforcement Learning at the Edge of the
+    Statistical Precipice": the method of their ``rliable`` library, here on
+    ``scipy.stats``, which it would otherwise pull in beside arch, pandas and seaborn).
+
+    Each task's scores (one per run: a training seed's success 0/1 on a forest, its
+    energy there) form one sample; ``scipy.stats.bootstrap`` resamples every sample with
+    replacement on its own (``paired=False``), so a resample keeps every task and its
+    number of runs, and the statistic is taken over all resampled scores together. The
+    interval is the percentile interval of 9,999 resamples drawn from
+    ``numpy.random.default_rng(seed)`` (``rliable``'s default method).
+
+    Args:
+        columns: one 1-D sequence per task of the runs' finite scores there (a task no
+            run has a score on, e.g. a forest no run finished for a flight metric, is
+            left out; tasks may differ in their number of scores).
+        statistic: ``"mean"`` or ``"iqm"`` (:data:`AGGREGATES`).
+        confidence: the interval's level.
+        seed: the bootstrap's seed.
+
+    Returns:
+        An :class:`Estimate`: the statistic of all scores, its interval (NaN with fewer
+        than two scores; that value with all scores equal), ``n`` the number of scores and
+        ``method`` ``"stratified percentile"``.
+    """
+    _check_confidence(confidence)
+    if statistic not in AGGREGATES:
+        raise ValueError(f"statistic={statistic!r} is invalid: expected one of {AGGREGATES}.")
+    samples = []
+    for k, column in enumerate(columns):
+        values = np.asarray(column, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(values)):
+            raise ValueError(
+                f"task {k} has non-finite scores {values[~np.isfinite(values)][:3].tolist()}: "
+                "leave out the runs without a score there (e.g. failed episodes for a "
+                "flight metric)."
+            )
+        if values.size:
+            samples.append(values)
+    aggregate = _aggregate(statistic)
+    n = sum(int(s.size) for s in samples)
+    if n == 0:
+        return Estimate(math.nan, math.nan, math.nan, 0, confidence, "undefined")
+    value = float(aggregate(*samples))
+    if n == 1:
+        return Estimate(value, math.nan, math.nan, 1, confidence, "undefined")
+    everything = np.concatenate(samples)
+    if np.all(everything == everything[0]):
+        return Estimate(value, value, value, n, confidence, "constant")
+    varying = [s for s in samples if s.size > 1 and not np.all(s == s[0])]
+    fixed = [s for s in samples if not (s.size > 1 and not np.all(s == s[0]))]
+    if not varying:
+        # No task's runs differ: every resample is the data itself.
+        return Estimate(value, value, value, n, confidence, "constant")
+
+    def resampled(*moving: np.ndarray, axis: int = -1) -> np.ndarray:
+        # A task whose runs all agree resamples to itself: broadcast it beside the rest.
+        shape = moving[0].shape[:-1]
+        steady = [np.broadcast_to(s, shape + s.shape) for s in fixed]
+        return aggregate(*moving, *steady, axis=axis)
+
+    result = stats.bootstrap(
+        tuple(varying),
+        resampled,
+        paired=False,
+        vectorized=True,
+        axis=-1,
+        confidence_level=confidence,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    return Estimate(
+        value, min(low, value), max(high, value), n, confidence, "stratified percentile"
+    )
 
 
 def paired_difference(a, b, confidence: float = 0.95, seed: int = 0) -> PairedDifference:
