@@ -118,7 +118,7 @@ def test_the_spatial_noise_spares_the_commanded_speed_only():
     assert encoder.speed_input and encoder.size == 106
     mask = spatial_noise_mask(encoder)
     assert mask[:-1].eq(1).all() and mask[-1] == 0
-    without = type("Encoder", (), {"size": 105, "speed_input": False})()
+    without = type("Encoder", (), {"size": 105, "speed_input": False, "lidar_size": 90})()
     assert spatial_noise_mask(without).eq(1).all()
 
 

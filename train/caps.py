@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from planners.ppo.features import VELOCITY_ENTRIES
+from planners.ppo.features import STATE_INPUTS, VELOCITY_ENTRIES
 
 
 def check_caps_weights(temporal: float, spatial: float, sigma: float) -> None:
@@ -57,14 +57,18 @@ def check_caps_weights(temporal: float, spatial: float, sigma: float) -> None:
 def spatial_noise_mask(encoder: Any, spare_velocity: bool = False) -> torch.Tensor:
     """(size,) float32: 1 for each entry of ``encoder``'s encoding
     (:class:`planners.ppo.features.ObservationEncoder`) the spatial term perturbs, 0 for the
-    commanded speed (the last entry, when the encoding has it) and, with
-    ``spare_velocity``, for the three velocity entries."""
+    commanded speed (when the encoding has it: the state part's entry after the
+    :data:`~planners.ppo.state_encoding.STATE_INPUTS` others) and, with ``spare_velocity``,
+    for the three velocity entries and, with the pilot's memory, its three velocity-change
+    entries (:mod:`planners.ppo.memory`: the memory's last three)."""
     mask = torch.ones(encoder.size, dtype=torch.float32)
+    state = mask[encoder.lidar_size :]
     if encoder.speed_input:
-        mask[-1] = 0.0
+        state[STATE_INPUTS] = 0.0
     if spare_velocity:
-        state = mask[encoder.lidar_size :]
         state[VELOCITY_ENTRIES] = 0.0
+        if getattr(encoder, "memory_input", False):
+            mask[-3:] = 0.0
     return mask
 
 

@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from train.hyperparameters import PpoHyperparameters
+from train.memory import MemoryVecEnv
 from uav_nav_gym.config import EnvConfig, RewardConfig, robust_training_config, with_forest
 from uav_nav_gym.config import preset as env_preset
 from uav_nav_gym.env import UAVForestEnv
@@ -119,7 +120,8 @@ def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:
     ``hp.vec_env`` picks how they are stepped: ``"batched"`` (all in one compiled call,
     :class:`uav_nav_gym.vec_env.BatchedVecEnv`, episode statistics from a ``VecMonitor``),
     ``"dummy"`` (one ``env.step`` after the other) or ``"subproc"`` (one process per env);
-    all three give the same transitions for the same seed.
+    all three give the same transitions for the same seed. With ``hp.pilot_memory`` they
+    are wrapped in :class:`train.memory.MemoryVecEnv`.
     """
     batched = hp.vec_env == "batched"
 
@@ -137,4 +139,6 @@ def make_training_vec_env(hp: PpoHyperparameters, config: EnvConfig) -> VecEnv:
     else:
         vec_env = ShallowInfoDummyVecEnv(factories)
     vec_env.seed(hp.seed)
+    if hp.pilot_memory:
+        vec_env = MemoryVecEnv(vec_env)
     return vec_env

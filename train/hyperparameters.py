@@ -93,6 +93,10 @@ class PpoHyperparameters:
             (:func:`uav_nav_gym.config.robust_training_config`: wind, lidar faults,
             actuation delay and model mismatch, each drawn in half the episodes) instead of
             the nominal world (default False, the v3 recipe).
+        pilot_memory: the policy also reads its previous action and the velocity change
+            since the previous observation (:mod:`planners.ppo.memory`; the training envs
+            are wrapped in :class:`train.memory.MemoryVecEnv`, the pilot keeps the same
+            memory in flight); default False (v3 and earlier read the observation alone).
         target_speed_low, target_speed_high: each training episode's commanded speed is
             drawn uniformly from this range [m/s] (``EnvConfig.target_speed``), so the
             policy learns to fly the speed it observes.
@@ -144,6 +148,7 @@ class PpoHyperparameters:
     caps_sigma: float = 0.05
     caps_spare_velocity: bool = False
     robust_training: bool = False
+    pilot_memory: bool = False
     target_speed_low: float = 0.5
     target_speed_high: float = 4.0
     eval_freq: int = 250_000
@@ -202,10 +207,11 @@ class PpoHyperparameters:
                 f"caps_spare_velocity={self.caps_spare_velocity!r} is invalid: expected True "
                 "or False."
             )
-        if not isinstance(self.robust_training, bool):
-            raise ValueError(
-                f"robust_training={self.robust_training!r} is invalid: expected True or False."
-            )
+        for name in ("robust_training", "pilot_memory"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"{name}={getattr(self, name)!r} is invalid: expected True or False."
+                )
         if not self.net_arch or any(width < 1 for width in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} is invalid: expected widths >= 1.")
 

@@ -239,6 +239,11 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="train under the robust training distribution (wind, faults, delay, mismatch)",
     )
+    parser.add_argument(
+        "--pilot-memory",
+        action="store_true",
+        help="the policy also reads its previous action and the last velocity change",
+    )
     parser.add_argument("--learning-rate", type=float, help="initial Adam step size")
     parser.add_argument("--init", type=Path, help="cloned model .zip to warm-start from")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
@@ -271,6 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "caps_sigma": args.caps_sigma,
         "caps_spare_velocity": True if args.caps_spare_velocity else None,
         "robust_training": True if args.robust_training else None,
+        "pilot_memory": True if args.pilot_memory else None,
         "learning_rate": args.learning_rate,
         "world": args.world,
     }

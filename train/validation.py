@@ -40,6 +40,7 @@ import numpy as np
 from evaluation.cells import Cell
 from evaluation.measurement.scores import speed_error
 from evaluation.reporting.statistics import Interval, wilson_interval
+from planners.ppo.memory import PilotMemory, has_memory
 from uav_nav_gym.config import EnvConfig
 from uav_nav_gym.env import UAVForestEnv
 from uav_nav_gym.metrics import EpisodeMetrics
@@ -221,6 +222,7 @@ class _Slot:
     seed: int
     recorder: EpisodeRecorder
     non_finite: int = 0
+    memory: PilotMemory | None = None
 
 
 def fly(
@@ -236,6 +238,8 @@ def fly(
     if parallel < 1:
         raise ValueError(f"parallel={parallel} is invalid: expected at least 1 env.")
     envs = [UAVForestEnv(config=jobs[0][1]) for _ in range(min(parallel, len(jobs)))]
+    # A model trained with the pilot's memory gets it here as PpoPolicy gives it in flight.
+    remembers = has_memory(getattr(model, "observation_space", None))
     pending = list(reversed(range(len(jobs))))
     slots: list[_Slot | None] = []
     observations: list[dict[str, np.ndarray] | None] = []
@@ -246,7 +250,12 @@ def fly(
         # Spaces do not depend on density or commanded speed, so one env flies every cell.
         env.config = config
         obs, info = env.reset(seed=seed)
-        return obs, _Slot(index, seed, EpisodeRecorder(info))
+        slot = _Slot(
+            index, seed, EpisodeRecorder(info), memory=PilotMemory() if remembers else None
+        )
+        if slot.memory is not None:
+            obs = slot.memory.augment(obs)
+        return obs, slot
 
     for env in envs:
         obs, slot = start(env)
@@ -272,6 +281,9 @@ def fly(
                     action = np.zeros(4, dtype=np.float32)
                 obs, _, terminated, truncated, info = envs[i].step(action)
                 slot.recorder.step(action, info, share)
+                if slot.memory is not None:
+                    slot.memory.record(action)
+                    obs = slot.memory.augment(obs)
                 observations[i] = obs
                 if not (terminated or truncated):
                     continue

@@ -52,6 +52,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from planners.ppo.features3d import ObservationEncoder3D
+from planners.ppo.memory import MEMORY_INPUTS, encode_memory, has_memory
 from planners.ppo.state_encoding import (
     GOAL_DISTANCE_SCALE,
     STATE_INPUTS,
@@ -59,6 +60,7 @@ from planners.ppo.state_encoding import (
     VELOCITY_ENTRIES,
     VELOCITY_SCALE,
     VOLUME_CLIP,
+    YAW_COSINE_ENTRY,
     encode_batch,
     encode_state,
     up_in_body,
@@ -154,9 +156,11 @@ class ObservationEncoder:
         ground_margin: returns whose world height is below this are the ground [m].
 
     Attributes:
-        speed_input: the space has ``target_speed``, so the encoding ends with it.
+        speed_input: the space has ``target_speed``, so the state part has it.
+        memory_input: the space has the pilot's memory (:mod:`planners.ppo.memory`), so
+            the state part ends with its 7 numbers.
         lidar_size: the lidar part's length (``azimuth_bins``).
-        size: ``lidar_size + 15 (+ 1 with speed_input)``.
+        size: ``lidar_size + 15`` (+ 1 with speed_input, + 7 with memory_input).
 
     Raises:
         ValueError: if ``channels`` does not divide the ray count.
@@ -173,7 +177,10 @@ class ObservationEncoder:
         self.azimuth_bins = num_rays // channels
         self.lidar_size = self.azimuth_bins  # the lidar part's length, then the state
         self.speed_input = "target_speed" in observation_space.spaces
-        self.state_size = STATE_INPUTS + int(self.speed_input)
+        self.memory_input = has_memory(observation_space)
+        self.state_size = (
+            STATE_INPUTS + int(self.speed_input) + MEMORY_INPUTS * int(self.memory_input)
+        )
         self.size = self.lidar_size + self.state_size
         self.max_range = float(observation_space["points"].high.max())
         self.ground_margin = float(ground_margin)
@@ -199,7 +206,11 @@ class ObservationEncoder:
                 ``position``/``velocity``/``goal`` (B, 3) world frame, ``attitude`` (B, 4),
                 and with ``speed_input`` ``target_speed`` (B, 1) [m/s].
         """
-        return encode_batch(_encode_kernel, observations, self.settings, self.size)
+        out = encode_batch(_encode_kernel, observations, self.settings, self.size)
+        if self.memory_input:
+            start = self.size - MEMORY_INPUTS
+            encode_memory(observations, out, start, self.lidar_size + YAW_COSINE_ENTRY)
+        return out
 
 
 Encoding = Literal["2d", "3d"]

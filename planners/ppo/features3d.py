@@ -46,7 +46,14 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from planners.ppo.state_encoding import STATE_INPUTS, encode_batch, encode_state, up_in_body
+from planners.ppo.memory import MEMORY_INPUTS, encode_memory, has_memory
+from planners.ppo.state_encoding import (
+    STATE_INPUTS,
+    YAW_COSINE_ENTRY,
+    encode_batch,
+    encode_state,
+    up_in_body,
+)
 
 __all__ = [
     "BELOW_REACH",
@@ -149,7 +156,7 @@ class ObservationEncoder3D:
 
     Attributes:
         sectors, bands: the lidar part's grid; lidar_size: ``sectors * bands + 1``.
-        speed_input, state_size, size: as the 2D encoder's.
+        speed_input, memory_input, state_size, size: as the 2D encoder's.
 
     Raises:
         ValueError: ``channels`` does not divide the rays, or the bins do not fill whole
@@ -174,7 +181,10 @@ class ObservationEncoder3D:
         self.bands = len(HEIGHT_EDGES) + 1
         self.lidar_size = self.sectors * self.bands + 1
         self.speed_input = "target_speed" in observation_space.spaces
-        self.state_size = STATE_INPUTS + int(self.speed_input)
+        self.memory_input = has_memory(observation_space)
+        self.state_size = (
+            STATE_INPUTS + int(self.speed_input) + MEMORY_INPUTS * int(self.memory_input)
+        )
         self.size = self.lidar_size + self.state_size
         self.max_range = float(observation_space["points"].high.max())
         low = observation_space["goal"].low.astype(np.float64)
@@ -192,4 +202,8 @@ class ObservationEncoder3D:
     def encode(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         """(B, size) float32 encoding of a batch of observations (the keys batched, as
         :meth:`planners.ppo.features.ObservationEncoder.encode` takes them)."""
-        return encode_batch(_encode3d_kernel, observations, self.settings, self.size)
+        out = encode_batch(_encode3d_kernel, observations, self.settings, self.size)
+        if self.memory_input:
+            start = self.size - MEMORY_INPUTS
+            encode_memory(observations, out, start, self.lidar_size + YAW_COSINE_ENTRY)
+        return out

@@ -28,6 +28,7 @@ import torch
 from gymnasium import spaces
 
 from planners.base import Observation
+from planners.ppo.memory import MEMORY_KEYS, PilotMemory, has_memory
 from uav_nav_gym.config import LIDAR_3D
 from uav_nav_gym.spec import VehicleSpec
 
@@ -49,7 +50,9 @@ OBSERVATION_KEYS: tuple[str, ...] = (
 )
 """Every key of the env's observation; a model reads the subset it was trained on (the
 shipped model, like every model since v2, reads all of them; a model trained before
-``target_speed`` existed ignores that key)."""
+``target_speed`` existed ignores that key). A model trained with the pilot's memory
+(``--pilot-memory``) also reads :data:`planners.ppo.memory.MEMORY_KEYS`, which the pilot
+adds itself (:class:`planners.ppo.memory.PilotMemory`)."""
 
 # Schedules and the rollout buffer are only needed to continue training; replacing them at
 # load time means inference never unpickles training-side code (planners/ must not depend
@@ -74,6 +77,8 @@ def expected_shapes(spec: VehicleSpec) -> dict[str, tuple[int, ...]]:
         "attitude": (4,),
         "goal": (3,),
         "target_speed": (1,),
+        "previous_action": (4,),
+        "velocity_change": (3,),
     }
 
 
@@ -97,7 +102,7 @@ def check_spaces(
             f"got {observation_space}; {fix}"
         )
     got_keys = sorted(observation_space.spaces)
-    foreign = sorted(set(got_keys) - set(OBSERVATION_KEYS))
+    foreign = sorted(set(got_keys) - set(OBSERVATION_KEYS) - set(MEMORY_KEYS))
     missing_lidar = sorted({"points", "hits", "goal"} - set(got_keys))
     if foreign or missing_lidar:
         raise ValueError(
@@ -105,7 +110,8 @@ def check_spaces(
             f"{sorted(OBSERVATION_KEYS)} that includes points, hits and goal; {fix}"
         )
     shapes = expected_shapes(spec)
-    for key in sorted(got_keys, key=OBSERVATION_KEYS.index):
+    known = OBSERVATION_KEYS + MEMORY_KEYS
+    for key in sorted(got_keys, key=known.index):
         shape = shapes[key]
         got = tuple(observation_space[key].shape)
         if got != shape:
@@ -324,15 +330,21 @@ class PpoPolicy:
         self.model = load_model(self.model_path, spec)
         shapes = expected_shapes(spec)
         self._shapes = {key: shapes[key] for key in self.model.observation_space.spaces}
+        # A model trained with the pilot's memory gets it from the pilot, not the env.
+        self._memory = PilotMemory() if has_memory(self.model.observation_space) else None
         self.diagnostics: dict[str, Any] = {}
 
     def reset(self, seed: int | None = None) -> None:
         self.diagnostics = {}
+        if self._memory is not None:
+            self._memory.reset()
         if seed is not None and not self.deterministic:
             torch.manual_seed(seed)
 
     def act(self, obs: Observation) -> np.ndarray:
         """(4,) float32 action in [-1, 1] for one observation (shapes of the spec)."""
+        if self._memory is not None:
+            obs = self._memory.augment(obs)
         batch: dict[str, torch.Tensor] = {}
         for key, shape in self._shapes.items():
             value = np.asarray(obs[key], dtype=np.float32)
@@ -352,4 +364,7 @@ class PpoPolicy:
                 action = self.model.policy._predict(batch, deterministic=self.deterministic)
         finally:
             torch.set_num_threads(threads)
-        return np.clip(action.numpy().astype(np.float32).reshape(4), -1.0, 1.0)
+        action = np.clip(action.numpy().astype(np.float32).reshape(4), -1.0, 1.0)
+        if self._memory is not None:
+            self._memory.record(action)
+        return action

@@ -8,7 +8,8 @@ the yaw frame (world rotated by the vehicle's yaw, so "ahead" matches lidar azim
 plus ``up_B`` (world up in body components: roll and pitch), the position within the
 flight volume (the geofence) and the heading's cosine and sine: :data:`STATE_INPUTS`
 numbers, plus the commanded speed in ``VELOCITY_SCALE`` units when the observation space
-has ``target_speed``.
+has ``target_speed``, plus the pilot's memory (:mod:`planners.ppo.memory`, 7 numbers) when
+it has ``previous_action`` and ``velocity_change``.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from numba import njit
 STATE_INPUTS = 15
 # Where the yaw-frame velocity sits in the state part (after goal direction and distance).
 VELOCITY_ENTRIES = slice(4, 7)
+# Where the heading's cosine sits in the state part (its sine next).
+YAW_COSINE_ENTRY = 13
 GOAL_DISTANCE_SCALE = 10.0  # m; distances beyond this all read as "far"
 VELOCITY_SCALE = 3.0  # m/s; about twice the cruise speed of the classical planners
 VELOCITY_CLIP = 3.0  # in VELOCITY_SCALE units
