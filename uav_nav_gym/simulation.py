@@ -449,6 +449,34 @@ def store_advance(b: int, step: AdvanceResult, states: np.ndarray, geometry: Bat
         states[b, i] = step.state[i]
 
 
+@njit(cache=True)
+def _advance_row(
+    b: int,
+    inputs: tuple,
+    vehicles: tuple,
+    dt: float,
+    spacing: float,
+    lidar: LidarGeometry,
+    bounds: ObservationBounds,
+    geometry: BatchGeometry,
+    outputs: tuple,
+) -> None:
+    """Row ``b`` of :func:`advance_batch` (the same for its parallel and serial loops).
+    ``inputs`` = (states, commands, wind, trees, tree_counts), ``vehicles`` = (gravity,
+    drag, tau), ``outputs`` = the :class:`ObservationBuffers` arrays: plain tuples of the
+    arrays the loops bound to locals."""
+    states, commands, wind, trees, tree_counts = inputs
+    gravity, drag, tau = vehicles
+    points, hits, ranges, position, velocity, quaternion = outputs
+    forest = trees[b, : tree_counts[b]]
+    step = AdvanceResult(
+        *advance(states[b], commands[b], wind[b], gravity, drag[b], tau[b], dt, forest, spacing)
+    )
+    store_advance(b, step, states, geometry)
+    row = ObservationBuffers(points[b], hits[b], ranges[b], position[b], velocity[b], quaternion[b])
+    observe_into(step.state, forest, lidar, bounds, row)
+
+
 @njit(cache=True, parallel=True)
 def advance_batch(
     inputs: BatchInputs,
@@ -466,8 +494,9 @@ def advance_batch(
     env computes, bit for bit (``tests/test_vec_env.py``). One call for the whole batch
     removes the per-env Python work of ``env.step``, which was two thirds of a training
     step. The rows run in parallel over numba's threads (``numba.set_num_threads``;
-    :class:`~uav_nav_gym.vec_env.BatchedVecEnv` sets its ``threads``, 1 by default, for
-    the call). Rows share no output, so the result does not depend on the thread count.
+    :class:`~uav_nav_gym.vec_env.BatchedVecEnv` sets its ``threads`` for the call, and
+    with one thread calls :func:`advance_batch_serial` instead). Rows share no output, so
+    the result does not depend on the thread count.
 
     Args:
         inputs: the rows' states (overwritten with the new states), commands, wind and
@@ -486,12 +515,41 @@ def advance_batch(
     position, velocity = observations.position, observations.velocity
     quaternion = observations.quaternion
     for b in prange(states.shape[0]):
-        forest = trees[b, : tree_counts[b]]
-        step = AdvanceResult(
-            *advance(states[b], commands[b], wind[b], gravity, drag[b], tau[b], dt, forest, spacing)
+        _advance_row(
+            b,
+            (states, commands, wind, trees, tree_counts),
+            (gravity, drag, tau),
+            dt,
+            spacing,
+            lidar,
+            bounds,
+            geometry,
+            (points, hits, ranges, position, velocity, quaternion),
         )
-        store_advance(b, step, states, geometry)
-        row = ObservationBuffers(
-            points[b], hits[b], ranges[b], position[b], velocity[b], quaternion[b]
-        )
-        observe_into(step.state, forest, lidar, bounds, row)
+
+
+@njit(cache=True)
+def advance_batch_serial(
+    inputs: BatchInputs,
+    vehicles: BatchVehicles,
+    dt: float,
+    spacing: float,
+    lidar: LidarGeometry,
+    bounds: ObservationBounds,
+    geometry: BatchGeometry,
+    observations: ObservationBuffers,
+) -> None:
+    """:func:`advance_batch` on the calling thread alone, row after row (the same rows).
+
+    Why a twin and not ``advance_batch`` on one thread: with numba's OpenMP layer,
+    ``numba.set_num_threads`` sets the calling thread's OpenMP thread count, which
+    torch's MKL reads too (the same libgomp), so restoring numba's count after a
+    one-thread call left a training's policy forward passes on two spinning OpenMP
+    threads: two one-thread trainings side by side ran at about a fifth of their speed.
+    This twin never enters an OpenMP region."""
+    o = observations
+    outputs = (o.points, o.hits, o.ranges, o.position, o.velocity, o.quaternion)
+    rows = (inputs.states, inputs.commands, inputs.wind, inputs.trees, inputs.tree_counts)
+    physics = (vehicles.gravity, vehicles.drag, vehicles.attitude_time_constant)
+    for b in range(inputs.states.shape[0]):
+        _advance_row(b, rows, physics, dt, spacing, lidar, bounds, geometry, outputs)

@@ -56,6 +56,7 @@ __all__ = [
     "start_clearance",
     "step3d",
     "step3d_batch",
+    "step3d_batch_serial",
 ]
 
 FAR = 1.0e3
@@ -407,33 +408,92 @@ def step3d_batch(
     clutter_counts = faults.clutter_counts
     clutter_low, clutter_high = faults.clutter_low, faults.clutter_high
     for b in prange(states.shape[0]):
-        row_faults = (
-            sensed[b],
-            dead[b],
-            clutter[b, : clutter_counts[b]],
-            clutter_low[b],
-            clutter_high[b],
-        )
-        stepped = step3d(
-            states[b],
-            commands[b],
-            wind[b],
-            (gravity, drag[b], tau[b], dt),
-            scenes[np.int64(b)],  # prange counts unsigned; the list takes int64
-            spacing,
-            (beams, position_low, position_high, velocity_bound, row_faults),
-        )
-        step = AdvanceResult(
-            stepped[0], stepped[1], stepped[2], stepped[3], stepped[4], stepped[5], stepped[6]
-        )
-        store_advance(b, step, states, geometry)
-        _store_observation(
+        _step3d_row(
             b,
-            ObservationBuffers(
-                stepped[7], stepped[8], stepped[9], stepped[10], stepped[11], stepped[12]
-            ),
+            (states, commands, wind, scenes),
+            (gravity, drag, tau),
+            dt,
+            spacing,
+            beams,
+            (position_low, position_high, velocity_bound),
+            (sensed, dead, clutter, clutter_counts, clutter_low, clutter_high),
+            geometry,
             observations,
         )
+
+
+@numba.njit(cache=True)
+def step3d_batch_serial(
+    inputs: BatchInputs3D,
+    vehicles: BatchVehicles,
+    dt: float,
+    spacing: float,
+    beams: Beams,
+    bounds: ObservationBounds,
+    faults: BatchFaults3D,
+    geometry: BatchGeometry,
+    observations: ObservationBuffers,
+) -> None:
+    """:func:`step3d_batch` on the calling thread alone, row after row (the same rows;
+    :func:`uav_nav_gym.simulation.advance_batch_serial` says why a twin)."""
+    rows = (inputs.states, inputs.commands, inputs.wind, inputs.scenes)
+    physics = (vehicles.gravity, vehicles.drag, vehicles.attitude_time_constant)
+    shared = (bounds.position_low, bounds.position_high, bounds.velocity_bound)
+    f = faults
+    drawn = (f.sensed_range, f.dead, f.clutter, f.clutter_counts, f.clutter_low, f.clutter_high)
+    out = observations
+    for b in range(inputs.states.shape[0]):
+        _step3d_row(b, rows, physics, dt, spacing, beams, shared, drawn, geometry, out)
+
+
+@numba.njit(cache=True)
+def _step3d_row(
+    b: int,
+    inputs: tuple,
+    vehicles: tuple,
+    dt: float,
+    spacing: float,
+    beams: Beams,
+    bounds: tuple,
+    faults: tuple,
+    geometry: BatchGeometry,
+    observations: ObservationBuffers,
+) -> None:
+    """Row ``b`` of :func:`step3d_batch` (the same for its parallel and serial loops), the
+    batch's arrays in plain tuples: ``inputs`` (states, commands, wind, scenes),
+    ``vehicles`` (gravity, drag, tau), ``bounds`` (position low, high, velocity bound),
+    ``faults`` (sensed, dead, clutter, clutter counts, clutter low, high)."""
+    states, commands, wind, scenes = inputs
+    gravity, drag, tau = vehicles
+    position_low, position_high, velocity_bound = bounds
+    sensed, dead, clutter, clutter_counts, clutter_low, clutter_high = faults
+    row_faults = (
+        sensed[b],
+        dead[b],
+        clutter[b, : clutter_counts[b]],
+        clutter_low[b],
+        clutter_high[b],
+    )
+    stepped = step3d(
+        states[b],
+        commands[b],
+        wind[b],
+        (gravity, drag[b], tau[b], dt),
+        scenes[np.int64(b)],  # prange counts unsigned; the list takes int64
+        spacing,
+        (beams, position_low, position_high, velocity_bound, row_faults),
+    )
+    step = AdvanceResult(
+        stepped[0], stepped[1], stepped[2], stepped[3], stepped[4], stepped[5], stepped[6]
+    )
+    store_advance(b, step, states, geometry)
+    _store_observation(
+        b,
+        ObservationBuffers(
+            stepped[7], stepped[8], stepped[9], stepped[10], stepped[11], stepped[12]
+        ),
+        observations,
+    )
 
 
 @numba.njit(cache=True)

@@ -401,17 +401,27 @@ class BatchedVecEnv(DummyVecEnv):
         dt = config.control_period / config.substeps
         # After the wind, as the single env draws this step's spurious returns.
         faults3d = self._step_faults3d() if self._world3d else None
-        previous_threads = numba.get_num_threads()
-        numba.set_num_threads(self.threads)
+        # One thread: the serial twins, which leave numba's (and so OpenMP's, which torch
+        # shares) thread count alone; simulation.advance_batch_serial says why.
+        parallel = self.threads > 1
+        if parallel:
+            # Not before: asking numba's thread count launches its OpenMP pool, which sets
+            # the calling thread's OpenMP count to every core.
+            previous_threads = numba.get_num_threads()
+            numba.set_num_threads(self.threads)
         try:
             if faults3d is not None:
-                simulation3d.step3d_batch(
+                kernel3d = (
+                    simulation3d.step3d_batch if parallel else simulation3d.step3d_batch_serial
+                )
+                kernel3d(
                     simulation3d.BatchInputs3D(physics.states, rows, wind, self._scenes),
                     self._vehicles, dt, COLLISION_SAMPLE_SPACING, self._beams3d, self._bounds,
                     faults3d, geometry, observations,
                 )  # fmt: skip
             else:
-                simulation.advance_batch(
+                kernel = simulation.advance_batch if parallel else simulation.advance_batch_serial
+                kernel(
                     simulation.BatchInputs(
                         physics.states, rows, wind, self._trees, self._tree_counts
                     ),
@@ -419,7 +429,8 @@ class BatchedVecEnv(DummyVecEnv):
                     geometry, observations,
                 )  # fmt: skip
         finally:
-            numba.set_num_threads(previous_threads)
+            if parallel:
+                numba.set_num_threads(previous_threads)
         self.buf_obs["attitude"][:] = physics.quaternion
         # The infos hold views of physics.states; resets write into the copy kept here.
         self._states = physics.states.copy()
