@@ -30,15 +30,13 @@ class MemoryVecEnv(VecEnvWrapper):
     def __init__(self, venv: VecEnv) -> None:
         super().__init__(venv, observation_space=with_memory_space(venv.observation_space))
         self._actions = np.zeros((self.num_envs, 4), dtype=np.float32)
-        self._previous_action = np.zeros((self.num_envs, 4), dtype=np.float32)
         self._velocity = np.zeros((self.num_envs, 3), dtype=np.float32)
 
     def _first(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        self._previous_action[:] = 0.0
         self._velocity[:] = obs["velocity"]
         return {
             **obs,
-            "previous_action": self._previous_action.copy(),
+            "previous_action": np.zeros((self.num_envs, 4), dtype=np.float32),
             "velocity_change": np.zeros((self.num_envs, 3), dtype=np.float32),
         }
 
@@ -68,9 +66,10 @@ class MemoryVecEnv(VecEnvWrapper):
             # The returned observation is the next episode's first.
             previous[i] = 0.0
             change[i] = 0.0
-        self._previous_action = previous
         self._velocity = velocity.copy()
-        augmented = dict(obs)
-        augmented["previous_action"] = previous.copy()
-        augmented["velocity_change"] = change
-        return augmented, rewards, dones, infos
+        return (
+            {**obs, "previous_action": previous, "velocity_change": change},
+            rewards,
+            dones,
+            infos,
+        )
